@@ -1,0 +1,12 @@
+"""`rockrotate analyze` (placeholder until implemented)."""
+from ..errors import RockrotateError
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser("analyze", help="(not implemented yet)")
+    parser.set_defaults(handler=run)
+    return parser
+
+
+def run(args) -> int:
+    raise RockrotateError("'rockrotate analyze' is not implemented yet")

@@ -1,0 +1,1 @@
+"""File input and output at the edge: images, experiment folders, atomic writers."""
