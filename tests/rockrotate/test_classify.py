@@ -1,0 +1,106 @@
+"""rockrotate.classify: synthetic experiments with known answers (Sec. VI rules)."""
+import json
+
+import numpy as np
+import pytest
+from _rr_synthetic import CASES, experiment_table
+
+from rockrotate.classify import classify_series
+from rockrotate.config import VerdictRules
+from rockrotate.errors import RockrotateError
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_clear_cases_are_classified(case, seed):
+    verdict = classify_series(experiment_table(CASES[case], seed=seed))
+    assert verdict.verdict == case, verdict.reasons
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_verdict_does_not_depend_on_the_i_s_scale(case):
+    # A finer or coarser grid changes the I_s levels roughly proportionally; the rules are
+    # relative to the control level, so scaling every I_s by 0.5 or 1.7 keeps the verdict.
+    for scale in (0.5, 1.7):
+        verdict = classify_series(experiment_table(CASES[case], seed=3, scale=scale))
+        assert verdict.verdict == case
+
+
+def test_noise_free_series_are_classified():
+    # The continuum twin produces deterministic series: zero variance must not break the rules.
+    for case, levels in CASES.items():
+        assert classify_series(experiment_table(levels, noise=0.0)).verdict == case
+
+
+def test_too_short_series_are_inconclusive_with_reason():
+    verdict = classify_series(experiment_table(CASES["mixed"], n=3))
+    assert verdict.verdict == "inconclusive"
+    assert any("too short: 3 steps" in r for r in verdict.reasons)
+
+
+def test_noisy_series_are_inconclusive_not_guessed():
+    # Noise sd 0.15 (> the 0.3 difference / 2) on 15 steps: no rule can be established.
+    for case, levels in CASES.items():
+        for seed in range(3):
+            verdict = classify_series(experiment_table(levels, noise=0.15, seed=seed))
+            assert verdict.verdict in ("inconclusive", case), (case, seed, verdict.reasons)
+    verdict = classify_series(experiment_table(CASES["segregated"], noise=0.15, seed=0))
+    assert verdict.verdict == "inconclusive"
+    assert any("too noisy" in r for r in verdict.reasons)
+
+
+def test_false_mixed_rate_on_segregated_experiments_is_small():
+    # 60 segregated experiments with moderate noise: each wrong 'mixed' or 'boundary' needs a
+    # 95 % interval to miss by more than the margin; allow at most 2 (expected << 1).
+    wrong = sum(classify_series(experiment_table(CASES["segregated"], noise=0.04, seed=s)
+                                ).verdict in ("mixed", "boundary") for s in range(60))
+    assert wrong <= 2
+
+
+def test_drifting_series_is_inconclusive():
+    # Control still rising linearly by 0.3 over 15 steps: it has no plateau.
+    table = experiment_table(CASES["mixed"], noise=0.005)
+    rows = table["trial"].eq("control")
+    table.loc[rows, "intensity_of_segregation"] = 0.1 + 0.02 * table.loc[rows, "step"]
+    verdict = classify_series(table)
+    assert verdict.verdict == "inconclusive"
+    assert any("has not reached a plateau" in r for r in verdict.reasons)
+
+
+def test_missing_control_and_single_side():
+    table = experiment_table(CASES["mixed"])
+    verdict = classify_series(table[table["trial"] == "rock_rotate"])
+    assert verdict.verdict == "inconclusive"
+    assert "no control trial" in verdict.reasons
+    one_side = classify_series(table[table["side"] == "left"])
+    assert one_side.verdict == "mixed"
+    assert any("boundary not assessed" in r for r in one_side.reasons)
+
+
+def test_to_dict_is_json_with_statistics_and_thresholds():
+    verdict = classify_series(experiment_table(CASES["boundary"]))
+    out = json.loads(json.dumps(verdict.to_dict(), allow_nan=False))
+    assert out["verdict"] == "boundary"
+    decision = next(d for d in out["decisions"] if d["name"] == "boundary")
+    assert decision["threshold"] == VerdictRules().boundary_margin
+    assert abs(decision["statistic"]) >= decision["threshold"]
+    assert set(out["plateaus"]) == {"rock_rotate", "control"}
+    assert {"mean", "uncertainty", "start_step"} <= set(out["plateaus"]["control"]["left"])
+
+
+def test_rules_are_configurable():
+    # With a 90 % margin nothing is "clearly below", and a 74 % drop is not segregated either.
+    levels = CASES["mixed"]
+    verdict = classify_series(experiment_table(levels),
+                              rules=VerdictRules(relative_margin=0.9, boundary_margin=0.9))
+    assert verdict.verdict == "segregated"
+    with pytest.raises(RockrotateError, match="relative_margin must be in"):
+        VerdictRules(relative_margin=1.5)
+
+
+def test_input_table_is_not_modified():
+    table = experiment_table(CASES["mixed"])
+    copy = table.copy()
+    classify_series(table)
+    assert table.equals(copy)
+    assert np.isfinite(table["intensity_of_segregation"]).all()
