@@ -575,7 +575,7 @@ def _relax(rng, xy, radius, length, height, sweeps):
     lo = radius[:, None]
     hi = np.stack([length - radius, height - radius], axis=1)
     np.clip(xy, lo, hi, out=xy)
-    skin = 0.5 * float(radius.min())
+    skin = float(radius.min())
     cutoff = 2.0 * float(radius.max()) + skin
     tol = 0.02 * float(radius.min())
     ref = xy.copy()
@@ -692,29 +692,37 @@ def _shade(ids, beads, xy_img, lights, specular):
     """Linear radiance (H, W, 3) float32 of the bead surfaces; zero where no bead."""
     h, w = ids.shape
     out = np.zeros((h, w, 3), dtype=np.float32)
-    hit = np.flatnonzero(ids.ravel() >= 0)
-    k = ids.ravel()[hit]
-    rows, cols = np.divmod(hit, w)
-    r = beads["r"][k]
-    nx = ((cols + 0.5 - xy_img[k, 0]) / r).astype(np.float32)
-    ny = ((rows + 0.5 - xy_img[k, 1]) / r).astype(np.float32)
-    nz = -np.sqrt(np.maximum(1.0 - nx * nx - ny * ny, 0.0)).astype(np.float32)
-    diffuse = np.full(k.shape, _AMBIENT, dtype=np.float32)
-    spec = np.zeros(k.shape, dtype=np.float32)
+    colour = (beads["albedo"] * (_EXPOSURE * beads["shade"])[:, None]).astype(np.float32)
+    gloss = (specular * _EXPOSURE * beads["front"]).astype(np.float32)
+    inv_r = (1.0 / beads["r"]).astype(np.float32)
+    terms = []
     for direction, weight in lights:
-        lam = np.maximum(nx * direction[0] + ny * direction[1] + nz * direction[2], 0.0)
-        diffuse += (1.0 - _AMBIENT) * weight * lam
         half = direction + np.array([0.0, 0.0, -1.0])
         half /= np.linalg.norm(half)
-        nh = np.maximum(nx * half[0] + ny * half[1] + nz * half[2], 0.0)
-        for _ in range(6):            # nh^64: a Blinn-Phong lobe of a glossy plastic bead
-            nh = nh * nh
-        spec += weight * nh
-    front = beads["front"][k]
-    shade = beads["shade"][k]
-    rad = beads["albedo"][k] * (_EXPOSURE * diffuse * shade)[:, None]
-    rad += (specular * _EXPOSURE * spec * front)[:, None]
-    out.reshape(-1, 3)[hit] = rad
+        terms.append(([float(c) for c in direction], [float(c) for c in half], float(weight)))
+    rows_per = max(1, 1_000_000 // max(w, 1))
+    flat_ids = ids.reshape(-1)
+    flat_out = out.reshape(-1, 3)
+    for row0 in range(0, h, rows_per):
+        lo, hi = row0 * w, min(h, row0 + rows_per) * w
+        hit = np.flatnonzero(flat_ids[lo:hi] >= 0) + lo
+        if hit.size == 0:
+            continue
+        k = flat_ids[hit]
+        rows, cols = np.divmod(hit, w)
+        nx = (cols + 0.5 - xy_img[k, 0]).astype(np.float32) * inv_r[k]
+        ny = (rows + 0.5 - xy_img[k, 1]).astype(np.float32) * inv_r[k]
+        nz = -np.sqrt(np.maximum(1.0 - nx * nx - ny * ny, 0.0))
+        diffuse = np.full(k.shape, _AMBIENT, dtype=np.float32)
+        spec = np.zeros(k.shape, dtype=np.float32)
+        for (lx, ly, lz), (hx, hy, hz), weight in terms:
+            lam = np.maximum(nx * lx + ny * ly + nz * lz, 0.0)
+            diffuse += ((1.0 - _AMBIENT) * weight) * lam
+            nh = np.maximum(nx * hx + ny * hy + nz * hz, 0.0)
+            for _ in range(6):        # nh^64: a Blinn-Phong lobe of a glossy plastic bead
+                nh *= nh
+            spec += weight * nh
+        flat_out[hit] = colour[k] * diffuse[:, None] + (gloss[k] * spec)[:, None]
     return out
 
 

@@ -1,0 +1,132 @@
+"""Speed of ``rockrotate.measure_image`` on a camera-sized JPEG, against decoding it, and error.
+
+Paints a 3872 x 2592 photograph of a tube (the paper's Nikon D200 frame; the tube fills most
+of it) with ``rockrotate.painter``, writes it as a JPEG of quality 90 to a temporary folder,
+then times, in the same run, ``cv2.imread`` of the file and ``measure_image(path)`` (best of
+``--repeats``; painting and writing stay outside the timing). The ratio of the two is the
+figure of merit (issue 2: <= 1.5x the decode time, aim 1.25x). It then analyses the same
+file at ``scale`` 1, 1/2 and 1/4 and prints time and |dI_s| against the painter's exact truth
+side by side, so a user can choose.
+
+Usage::
+
+    python benchmarks/measure_speed.py [--repeats 5] [--seed 1] [--pattern partial] [--json]
+
+Timings on a shared or busy machine are noise; run it on an idle one.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+WIDTH, HEIGHT, MARGIN = 3872, 2592, 80
+SCALES = (1.0, 0.5, 0.25)
+
+
+def best_time(call, repeats: int) -> tuple[float, object]:
+    """Best wall time [s] of ``repeats`` calls, and the last call's result."""
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = call()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
+        jpeg_quality: int = 90) -> dict:
+    """Paint, write, time; returns the figures as a dict (seconds, dimensionless errors)."""
+    import cv2
+
+    from rockrotate.io.write import write_image
+    from rockrotate.measure import measure_image
+    from rockrotate.painter import paint_tube
+
+    start = time.perf_counter()
+    painted = paint_tube(seed=seed, pattern=pattern, length_px=WIDTH - 2 * MARGIN,
+                         height_px=HEIGHT - 2 * MARGIN, margin_px=MARGIN)
+    paint_s = time.perf_counter() - start
+    truth = painted.truth(grid)
+    with tempfile.TemporaryDirectory(prefix="rockrotate-bench-") as folder:
+        path = Path(folder) / "tube.jpg"
+        write_image(path, painted.image, jpeg_quality=jpeg_quality)
+        size = path.stat().st_size
+        imread_s, decoded = best_time(lambda: cv2.imread(str(path), cv2.IMREAD_COLOR), repeats)
+        if decoded is None or decoded.shape[:2] != (HEIGHT, WIDTH):
+            raise RuntimeError(f"{path}: cv2.imread failed")
+        rows = []
+        for scale in SCALES:
+            seconds, result = best_time(
+                lambda s=scale: measure_image(path, grid=grid, scale=s), repeats)
+            rows.append(dict(
+                scale=scale, seconds=seconds, ratio_to_imread=seconds / imread_s,
+                intensity_of_segregation=result.intensity_of_segregation,
+                error_intensity_of_segregation=abs(result.intensity_of_segregation
+                                                   - truth.intensity_of_segregation),
+                fraction_a=result.fraction_a,
+                error_fraction_a=abs(result.fraction_a - truth.fraction_a),
+                cells_used=int(result.cells_used)))
+    full = rows[0]
+    return dict(image=dict(width=WIDTH, height=HEIGHT, jpeg_quality=jpeg_quality,
+                           file_bytes=size, beads=painted.params["n_beads"], seed=seed,
+                           pattern=pattern, grid=list(grid)),
+                truth=dict(intensity_of_segregation=truth.intensity_of_segregation,
+                           fraction_a=truth.fraction_a, cells_used=truth.cells_used),
+                paint_seconds=paint_s, imread_seconds=imread_s,
+                measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
+                target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows)
+
+
+def format_report(figures: dict) -> str:
+    """The figures as a readable report (speed and error side by side)."""
+    im, tr = figures["image"], figures["truth"]
+    lines = [
+        f"image   {im['width']}x{im['height']} JPEG q{im['jpeg_quality']} "
+        f"({im['file_bytes'] / 1e6:.1f} MB), {im['beads']} beads, pattern {im['pattern']}, "
+        f"grid {im['grid'][0]}x{im['grid'][1]}, seed {im['seed']}",
+        f"truth   I_s {tr['intensity_of_segregation']:.4f}  fraction_a {tr['fraction_a']:.4f}"
+        f"  cells {tr['cells_used']}",
+        f"timing  best of {figures['repeats']}; painting took {figures['paint_seconds']:.2f} s"
+        " (not timed below)",
+        "",
+        f"cv2.imread          {figures['imread_seconds'] * 1e3:8.1f} ms",
+        f"measure_image(path) {figures['measure_seconds'] * 1e3:8.1f} ms   ratio "
+        f"{figures['ratio']:.2f}x  (target <= {figures['target_ratio']:.2f}x, aim "
+        f"{figures['aim_ratio']:.2f}x)",
+        "",
+        f"{'scale':>6} {'time ms':>9} {'x imread':>9} {'I_s':>8} {'|dI_s|':>8} "
+        f"{'|dfrac_a|':>10} {'cells':>6}",
+    ]
+    for row in figures["scales"]:
+        lines.append(f"{row['scale']:6.2f} {row['seconds'] * 1e3:9.1f} "
+                     f"{row['ratio_to_imread']:9.2f} {row['intensity_of_segregation']:8.4f} "
+                     f"{row['error_intensity_of_segregation']:8.4f} "
+                     f"{row['error_fraction_a']:10.4f} {row['cells_used']:6d}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5, help="timing repeats (best of)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--pattern", default="partial",
+                        choices=("mixed", "segregated", "streamwise", "partial"))
+    parser.add_argument("--grid", default="4x20", help="ROWSxCOLS (default 4x20)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    from rockrotate.grid import parse_grid
+
+    figures = run(repeats=args.repeats, seed=args.seed, pattern=args.pattern,
+                  grid=parse_grid(args.grid))
+    print(json.dumps(figures, indent=2) if args.json else format_report(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
