@@ -286,15 +286,10 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     rot = np.array([[cos_t, sin_t], [-sin_t, cos_t]])   # tube (x, y) offsets -> image offsets
     corners0 = half @ rot.T
     margin = int(margin_px)
-    if tilt_deg == 0.0:
-        width_img, height_img = length + 2 * margin, height + 2 * margin
-    else:
-        span = corners0.max(axis=0) - corners0.min(axis=0)
-        width_img = int(math.ceil(span[0])) + 2 * margin
-        height_img = int(math.ceil(span[1])) + 2 * margin
+    span = corners0.max(axis=0) - corners0.min(axis=0)
+    width_img = int(math.ceil(span[0] - 1e-9)) + 2 * margin
+    height_img = int(math.ceil(span[1] - 1e-9)) + 2 * margin
     centre_img = np.array([width_img, height_img]) / 2.0
-    if tilt_deg == 0.0:
-        centre_img = np.array([margin + length / 2.0, margin + height / 2.0])
     centre_tube = np.array([length / 2.0, height / 2.0])
     corners_xy = corners0 + centre_img
 
@@ -306,7 +301,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
 
     # Per-pixel tube-frame coordinates (for wall, glare and the interior mask).
     yy, xx = np.mgrid[0:height_img, 0:width_img].astype(np.float32)
-    dx, dy = xx + 0.5 - centre_img[0], yy + 0.5 - centre_img[1]
+    dx, dy = xx + float(0.5 - centre_img[0]), yy + float(0.5 - centre_img[1])
     tube_x = (cos_t * dx - sin_t * dy) + centre_tube[0]    # inverse rotation (rot.T)
     tube_y = (sin_t * dx + cos_t * dy) + centre_tube[1]
     del xx, yy, dx, dy
@@ -328,7 +323,8 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     radiance[ids < 0] = _VOID_ALBEDO
     radiance[wall] = _srgb_to_linear(_parse_hex(_WALL_EDGE, "wall"))
     outside = ~(interior | wall)
-    radiance[outside] = _srgb_to_linear(_parse_hex(background, "background"))
+    radiance[outside] = (_srgb_to_linear(_parse_hex(background, "background"))
+                         * _smooth_field(rng_look, (height_img, width_img))[outside][:, None])
     del interior, wall, outside
 
     illum = _illumination(corners_xy, (height_img, width_img), float(illumination_falloff),
@@ -344,10 +340,13 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
         radiance = cv2.GaussianBlur(radiance, (0, 0), sigmaX=sigma, sigmaY=sigma,
                                     borderType=cv2.BORDER_REFLECT)
     encoded = _linear_to_srgb(radiance)
-    del radiance
     if noise_sigma > 0:
+        saturated = radiance >= 1.0          # a saturated photosite reads full scale
         encoded += rng_noise.standard_normal(encoded.shape, dtype=np.float32) * np.float32(
             noise_sigma)
+        encoded[saturated] = 1.0
+        del saturated
+    del radiance
     image = np.clip(np.rint(encoded * 255.0), 0, 255).astype(np.uint8)
     del encoded
 
@@ -732,6 +731,15 @@ def _glare_profile(u, v, strength, phase):
     along = 0.75 + 0.25 * np.sin(2 * np.pi * 1.3 * u + phase)
     inside = (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
     return (strength * band * along * inside).astype(np.float32)
+
+
+def _smooth_field(rng, shape, *, amplitude=0.15, nodes=(6, 9)):
+    """A smooth random brightness field 1 +- amplitude [-] (an uneven backdrop)."""
+    import cv2
+
+    coarse = 1.0 + amplitude * (2.0 * rng.random(nodes) - 1.0)
+    return cv2.resize(coarse.astype(np.float32), (shape[1], shape[0]),
+                      interpolation=cv2.INTER_CUBIC)
 
 
 def _illumination(corners_xy, shape, falloff, angle):

@@ -184,11 +184,12 @@ def test_tilted_labels_map_back_onto_the_tube_labels(paint, mixed_tube, small_tu
 
 
 def test_wall_glare_saturates_its_core_and_labels_it_neither(small_tube):
-    painted = paint_tube(seed=6, wall_glare=1.6, **small_tube)
+    painted = paint_tube(seed=6, wall_glare=1.6, noise_sigma=8 / 255, **small_tube)
     clean = paint_tube(seed=6, **small_tube)
     lost = (clean.labels > 0) & (painted.labels == 0)
     assert lost.any() and not np.any((clean.labels == 0) & (painted.labels > 0))
-    # every lost pixel is white, saturated (the PSF of 0.5 px blurs only the core's rim)
+    # every lost pixel is white, saturated, noise or not (the PSF of 0.5 px blurs only the
+    # core's rim)
     white = (painted.image >= 250).all(axis=2)
     assert white[lost].mean() > 0.95
 
