@@ -1,0 +1,137 @@
+"""Velocity Verlet for translation and rotation, as LIGGGHTS ``fix nve/sphere``.
+
+One step n -> n+1 is
+
+    v(n+1/2) = v(n) + dt/2 F(n)/m,   w(n+1/2) = w(n) + dt/2 T(n)/I,   x(n+1) = x(n) + dt v(n+1/2)
+    F(n+1), T(n+1) from x(n+1) and the HALF-STEP velocities v(n+1/2), w(n+1/2)
+    v(n+1) = v(n+1/2) + dt/2 F(n+1)/m,  w(n+1) = w(n+1/2) + dt/2 T(n+1)/I
+
+(bench README, pitfall 5): damping forces and the spring increment see half-step velocities.
+:func:`kick_drift` is the first line; :func:`finish_step` sums the per-chunk pair forces,
+adds wall forces and gravity, and applies the second kick. Rows are processed in fixed
+contiguous chunks, so results depend on the chunk count, not on thread scheduling.
+"""
+import math
+
+from numba import njit, prange
+
+from ._jit import JIT, JIT_PARALLEL
+from .walls import bead_wall_forces
+
+OK = 0
+NON_FINITE = 4
+OUTSIDE = 5
+
+
+@njit(**JIT)
+def _chunk(c, n_chunks, n):
+    return (n * c) // n_chunks, (n * (c + 1)) // n_chunks
+
+
+@njit(**JIT_PARALLEL)
+def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
+               xref, lo, hi, periodic, max_disp_sq, status):
+    """Half kick and drift in place; max_disp_sq[c] = largest |x - xref|^2 [m^2] of chunk c.
+
+    status (C, 3) int64 per chunk: (NON_FINITE, row, 0) or (OUTSIDE, row, axis) for the
+    first bad bead (a bead centre outside [lo, hi] on a non-periodic axis).
+    """
+    n = positions.shape[0]
+    n_chunks = max_disp_sq.shape[0]
+    half = 0.5 * dt
+    for c in prange(n_chunks):
+        start, stop = _chunk(c, n_chunks, n)
+        worst = 0.0
+        for i in range(start, stop):
+            im = inv_mass[i]
+            ii = inv_inertia[i]
+            d2 = 0.0
+            for a in range(3):
+                v = velocities[i, a] + half * forces[i, a] * im
+                velocities[i, a] = v
+                omegas[i, a] += half * torques[i, a] * ii
+                x = positions[i, a] + dt * v
+                positions[i, a] = x
+                d = x - xref[i, a]
+                d2 += d * d
+                if status[c, 0] == OK:
+                    if not math.isfinite(x):
+                        status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
+                    elif not periodic[a] and (x < lo[a] or x > hi[a]):
+                        status[c, 0], status[c, 1], status[c, 2] = OUTSIDE, i, a
+            if d2 > worst:
+                worst = d2
+        max_disp_sq[c] = worst
+
+
+@njit(**JIT_PARALLEL)
+def finish_step(dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
+                radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+                wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
+                max_overlap_fraction, wall_shear, status):
+    """F(n+1) = sum of pair buffers + walls + m g; then the second half kick, in place.
+
+    gravity (3,) [m/s^2]; fbuf, tbuf (C, N, 3) per-chunk pair forces [N] / torques [N m];
+    status (C, 3) as in :func:`kick_drift` plus OVERLAP from the walls.
+    """
+    n = positions.shape[0]
+    n_buf = fbuf.shape[0]
+    n_chunks = status.shape[0]
+    half = 0.5 * dt
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    for c in prange(n_chunks):
+        start, stop = _chunk(c, n_chunks, n)
+        for i in range(start, stop):
+            fx = fy = fz = tx = ty = tz = 0.0
+            for b in range(n_buf):
+                fx += fbuf[b, i, 0]
+                fy += fbuf[b, i, 1]
+                fz += fbuf[b, i, 2]
+                tx += tbuf[b, i, 0]
+                ty += tbuf[b, i, 1]
+                tz += tbuf[b, i, 2]
+            im = inv_mass[i]
+            if im != 0.0:
+                wx, wy, wz, wtx, wty, wtz = bead_wall_forces(
+                    i, positions, velocities, omegas, radii, mass, species, wall_axis,
+                    wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                    wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status[c])
+                m = mass[i]
+                fx += wx + m * gx
+                fy += wy + m * gy
+                fz += wz + m * gz
+                tx += wtx
+                ty += wty
+                tz += wtz
+            forces[i, 0] = fx
+            forces[i, 1] = fy
+            forces[i, 2] = fz
+            torques[i, 0] = tx
+            torques[i, 1] = ty
+            torques[i, 2] = tz
+            ii = inv_inertia[i]
+            velocities[i, 0] += half * fx * im
+            velocities[i, 1] += half * fy * im
+            velocities[i, 2] += half * fz * im
+            omegas[i, 0] += half * tx * ii
+            omegas[i, 1] += half * ty * ii
+            omegas[i, 2] += half * tz * ii
+            if status[c, 0] == 0:
+                for a in range(3):
+                    if not (math.isfinite(velocities[i, a]) and math.isfinite(omegas[i, a])):
+                        status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
+                        break
+
+
+@njit(**JIT)
+def kinetic_energy(velocities, omegas, mass, inv_inertia):
+    """Translational and rotational kinetic energy [J] of the free beads."""
+    et = 0.0
+    er = 0.0
+    for i in range(velocities.shape[0]):
+        if inv_inertia[i] == 0.0:
+            continue
+        et += 0.5 * mass[i] * (velocities[i, 0] ** 2 + velocities[i, 1] ** 2
+                               + velocities[i, 2] ** 2)
+        er += 0.5 / inv_inertia[i] * (omegas[i, 0] ** 2 + omegas[i, 1] ** 2 + omegas[i, 2] ** 2)
+    return et, er
