@@ -271,6 +271,7 @@ class Simulation:
 
     def _setup_forces(self):
         """Build the list and F(0), T(0) without touching the contact histories."""
+        self._in_setup = True
         self._rebuild()
         st = self.state
         saved = (st.partner.copy(), st.shear.copy(), st.wall_shear.copy(),
@@ -278,6 +279,7 @@ class Simulation:
         self._forces(self.gravity(self.time), 0.0)
         st.partner[:], st.shear[:], st.wall_shear[:] = saved[0], saved[1], saved[2]
         self._nbr_slot[:] = saved[3]
+        self._in_setup = False
 
     # ------------------------------------------------------------------ stepping
     def _set_threads(self):
@@ -418,7 +420,9 @@ class Simulation:
             where = f"state saved to {path}"
         except Exception as error:  # the guard message matters more than the file
             where = f"no checkpoint ({error})"
-        raise SimulationError(f"step {self.step + 1} (t = {self.time:.6g} s): {reason}; {where}")
+        when = ("initial state" if getattr(self, "_in_setup", False)
+                else f"step {self.step + 1} (t = {self.time + self.integration.dt:.6g} s)")
+        raise SimulationError(f"{when}: {reason}; {where}")
 
     # ------------------------------------------------------------------ read-out
     def _original(self, a: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ __all__ = ["rayleigh_time", "hertz_time", "effective_modulus", "effective_shear_
            "check_time_step", "time_step_limit"]
 
 _HERTZ_INTEGRAL = 0.4 * math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9)
-HERTZ_CONSTANT = 2.0 * 1.25 ** 0.4 * _HERTZ_INTEGRAL * 0.75 ** 0.4  # = 2.8685
+HERTZ_CONSTANT = 2.0 * 1.25 ** 0.4 * _HERTZ_INTEGRAL * 0.75 ** 0.4  # = 2.86827
 
 
 def effective_modulus(a: Material, b: Material) -> float:

@@ -44,10 +44,11 @@ def test_converged_restitution_is_the_requested_one(collision):
 
 @pytest.mark.parametrize("case", ["wall", "pair"])
 def test_elastic_contact_lasts_the_hertz_time(collision, case):
-    # e = 1: no damping, the contact time is Hertz's 2.868 (m*^2/(R* Y*^2 v))^(1/5) (2 % asked);
-    # the rebound speed equals the approach speed to the O((dt/t_c)^2) Verlet error.
+    # e = 1: no damping, the contact time is Hertz's 2.868 (m*^2/(R* Y*^2 v))^(1/5). The issue
+    # asks 2 %; the gap-crossing interpolation error is O((dt/t_c)^2) ~ 1e-6, so hold 1e-4.
+    # The rebound speed equals the approach speed to the O((dt/t_c)^2) Verlet error.
     result = collision(case, dt=1e-7, restitution=1.0)
-    assert result["contact_time_s"] == pytest.approx(result["hertz_time_s"], rel=0.02)
+    assert result["contact_time_s"] == pytest.approx(result["hertz_time_s"], rel=1e-4)
     assert result["restitution"] == pytest.approx(1.0, abs=1e-5)
 
 
