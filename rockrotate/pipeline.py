@@ -340,8 +340,9 @@ def analyze_experiment(folder: str | Path, config: AnalysisConfig | None = None,
     for column in MEASUREMENT_COLUMNS[4:] + ["error"]:
         if column not in measured:
             measured[column] = np.nan if column != "error" else None
-    table = pd.concat([images, measured[MEASUREMENT_COLUMNS[4:] + ["error"]]], axis=1)
-    table["error"] = table["error"].where(table["error"].notna(), None)
+    table = pd.concat([images, measured[MEASUREMENT_COLUMNS[4:]]], axis=1)
+    table["error"] = pd.Series([e if isinstance(e, str) else None for e in measured["error"]],
+                               index=table.index, dtype=object)
     problems += [f"{p}: {e}" for p, e in zip(table["path"], table["error"]) if e is not None]
     problems += image_size_problems(table)
     good = table[table["error"].isna()]

@@ -181,19 +181,24 @@ def find_images(folder: str | Path) -> ExperimentImages:
 
 
 def image_size_problems(measured: pd.DataFrame) -> list[str]:
-    """One line per image whose (height, width) differs from the experiment's most common size.
+    """One line per image whose (height, width) differs from its camera's most common size.
 
-    ``measured`` has columns path, height_px, width_px (rows of unreadable files may be
-    missing or NaN and are skipped).
+    Each side is one camera (the paper used one for left-leaning and one for right-leaning
+    photographs), so sizes are compared within a side only. ``measured`` has columns path,
+    height_px, width_px and optionally side; rows of unreadable files (NaN) are skipped.
     """
     sizes = measured.dropna(subset=["height_px", "width_px"])
-    if sizes.empty:
-        return []
-    pairs = list(zip(sizes["height_px"].astype(int), sizes["width_px"].astype(int)))
-    common = max(set(pairs), key=pairs.count)
-    return [f"{path}: image size {w}x{h} px differs from the other images' "
-            f"{common[1]}x{common[0]} px"
-            for path, (h, w) in zip(sizes["path"], pairs) if (h, w) != common]
+    groups = sizes.groupby("side", sort=False) if "side" in sizes else [(None, sizes)]
+    problems = []
+    for _, group in groups:
+        pairs = list(zip(group["height_px"].astype(int), group["width_px"].astype(int)))
+        if not pairs:
+            continue
+        common = max(sorted(set(pairs)), key=pairs.count)
+        problems += [f"{path}: image size {w}x{h} px differs from the other images' "
+                     f"{common[1]}x{common[0]} px from the same camera"
+                     for path, (h, w) in zip(group["path"], pairs) if (h, w) != common]
+    return problems
 
 
 def is_experiment_folder(folder: Path) -> bool:

@@ -88,12 +88,15 @@ def test_not_an_experiment(tmp_path):
         find_images(tmp_path)
 
 
-def test_mixed_image_sizes_name_the_odd_file():
-    table = pd.DataFrame({"path": ["a.jpg", "b.jpg", "c.jpg", "d.jpg"],
-                          "height_px": [100, 100, 120, np.nan],
-                          "width_px": [400, 400, 400, np.nan]})
+def test_mixed_image_sizes_name_the_odd_file_per_camera():
+    # Each side is its own camera: right's 600x90 is fine, left's c.jpg is odd.
+    table = pd.DataFrame({"path": ["a.jpg", "b.jpg", "c.jpg", "d.jpg", "e.jpg", "f.jpg"],
+                          "side": ["left"] * 4 + ["right"] * 2,
+                          "height_px": [100, 100, 120, np.nan, 90, 90],
+                          "width_px": [400, 400, 400, np.nan, 600, 600]})
     assert image_size_problems(table) == [
-        "c.jpg: image size 400x120 px differs from the other images' 400x100 px"]
+        "c.jpg: image size 400x120 px differs from the other images' 400x100 px from the "
+        "same camera"]
 
 
 def test_find_experiments_skips_outputs_and_does_not_descend(tmp_path):
