@@ -1,0 +1,286 @@
+"""Renderer: exact labels against a brute-force z-buffer, geometry, effects, closed loop."""
+import math
+
+import cv2
+import numba
+import numpy as np
+import pytest
+
+from rockrotate.grid import cell_counts
+from rockrotate.mixing import intensity_of_segregation
+from twin.errors import SimulationError
+from twin.experiments import random_packing, wall_layer
+from twin.kernels.raster import finish, rasterise
+from twin.render import Camera, render
+from twin.units import DEG, MM
+
+SIDE = 18 * MM
+
+
+def brute_force_labels(positions, radii, species, *, length, side, facing_wall, px_per_mm,
+                       depth_of_field):
+    """Per-pixel nearest visible surface by brute force over all beads (tube-frame image)."""
+    scale = px_per_mm * 1e3
+    height, width = int(round(side * scale)), int(round(length * scale))
+    rows = np.arange(height) + 0.5
+    cols = np.arange(width) + 0.5
+    depth = (0.5 * side - facing_wall * positions[:, 1]) * scale
+    visible = depth - radii * scale <= depth_of_field * scale
+    u = (positions[:, 0] - 0.5 * length) * scale + 0.5 * width
+    v = facing_wall * positions[:, 2] * scale + 0.5 * height
+    rho2 = (rows[None, :, None] - v[:, None, None]) ** 2 + (cols[None, None, :] - u[:, None, None]) ** 2
+    r2 = (radii * scale)[:, None, None] ** 2
+    front = np.where((rho2 < r2) & visible[:, None, None],
+                     depth[:, None, None] - np.sqrt(np.maximum(r2 - rho2, 0)), np.inf)
+    nearest = np.argmin(front, axis=0)
+    hit = np.isfinite(np.min(front, axis=0))
+    return np.where(hit, species[nearest] + 1, 0).astype(np.uint8)
+
+
+def make_scene(seed, length=0.12, contrast=0.4):
+    """A 12 cm tube: a dense wall layer against y = -side/2 with A (3 mm) likelier in the lower
+    half, and random beads behind it; returns positions, radii, species, length."""
+    rng = np.random.default_rng(seed)
+
+    def probability(x):
+        lower = np.where(x[:, 2] < 0, 1.0, -1.0)
+        return np.stack([0.5 + contrast * lower, 0.5 - contrast * lower], axis=1)
+
+    first = wall_layer(length, SIDE, [1.5 * MM, 2.5 * MM], probability, rng=rng, coverage=0.72,
+                       iterations=3000)
+    behind = random_packing([0, -SIDE / 2 + 5 * MM, -SIDE / 2], [length, SIDE / 2, SIDE / 2],
+                            [1.5 * MM, 2.5 * MM], [0.5, 0.5], attempts=20000, rng=rng)
+    positions, radii, species = (np.concatenate(p) for p in zip(first, behind))
+    return dict(positions=positions, radii=radii, species=species, length=length)
+
+
+@pytest.fixture(scope="module")
+def wall_scene():
+    return make_scene(7)
+
+
+def test_wall_layer_is_dense_touches_wall_and_barely_overlaps():
+    rng = np.random.default_rng(1)
+    positions, radii, species = wall_layer(0.1, SIDE, [1.5 * MM, 2.5 * MM], [0.6, 0.4],
+                                           rng=rng, coverage=0.72, iterations=3000)
+    assert set(np.unique(species)) == {0, 1}
+    np.testing.assert_allclose(positions[:, 1], -SIDE / 2 + radii, atol=1e-15)
+    coverage = np.sum(math.pi * radii ** 2) / (0.1 * SIDE)
+    assert coverage > 0.65  # measured 0.70 (target 0.72 minus removed beads)
+    d = np.hypot(*(positions[:, None, [0, 2]] - positions[None, :, [0, 2]]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    overlap = radii[:, None] + radii[None, :] - d
+    assert overlap.max() <= 0.01 * 1.5 * MM + 1e-15  # the tolerance: 1 % of the smaller radius
+
+
+def test_random_packing_has_no_overlap_and_stays_in_box():
+    rng = np.random.default_rng(4)
+    lo, hi = np.array([0, -SIDE / 2, -SIDE / 2]), np.array([0.05, SIDE / 2, SIDE / 2])
+    p, r, species = random_packing(lo, hi, [1.5 * MM, 2.5 * MM], [0.5, 0.5], attempts=5000,
+                                   rng=rng)
+    assert set(np.unique(species)) == {0, 1} and len(p) > 100
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert np.all(d >= r[:, None] + r[None])
+    assert np.all(p - r[:, None] >= lo - 1e-15) and np.all(p + r[:, None] <= hi + 1e-15)
+
+
+@pytest.mark.parametrize("facing_wall", [-1, 1])
+def test_labels_equal_brute_force_z_buffer(wall_scene, facing_wall):
+    camera = Camera(px_per_mm=4.0, depth_of_field=6 * MM, behind_depth=6 * MM)  # deep layer
+    photo = render(wall_scene["positions"], wall_scene["radii"], wall_scene["species"],
+                   length=wall_scene["length"], side=SIDE, facing_wall=facing_wall,
+                   camera=camera)
+    expected = brute_force_labels(wall_scene["positions"], wall_scene["radii"],
+                                  wall_scene["species"], length=wall_scene["length"], side=SIDE,
+                                  facing_wall=facing_wall, px_per_mm=4.0, depth_of_field=6 * MM)
+    np.testing.assert_array_equal(photo.labels, expected)
+
+
+def test_single_bead_geometry_and_wall_orientation():
+    # A 5 mm bead against the y = -side/2 wall, resting on the z = -side/2 wall at x = 3 cm.
+    positions = np.array([[0.03, -SIDE / 2 + 2.5 * MM, -SIDE / 2 + 2.5 * MM]])
+    camera = Camera(px_per_mm=10.0, margin_px=5)
+    photo = render(positions, [2.5 * MM], [1], length=0.06, side=SIDE, facing_wall=-1,
+                   camera=camera)
+    rows, cols = np.nonzero(photo.labels == 2)
+    # Disc of radius 25 px: pixel-count error below the perimeter, 2 pi r.
+    assert abs(rows.size - math.pi * 25 ** 2) < 2 * math.pi * 25
+    # Pixel centres sit at index + 0.5; a symmetric disc's centroid is its centre.
+    assert rows.mean() + 0.5 == pytest.approx(180 - 25, abs=0.05)  # bottom of the photograph
+    assert cols.mean() + 0.5 == pytest.approx(300, abs=0.05)
+    assert photo.image.shape == (180 + 10, 600 + 10, 3)
+    np.testing.assert_allclose(photo.corners_xy, [[5, 5], [605, 5], [605, 185], [5, 185]])
+    # Seen from the other wall (after a turn) the same bead is nearly 18 mm away: not drawn.
+    far = render(positions, [2.5 * MM], [1], length=0.06, side=SIDE, facing_wall=1,
+                 camera=camera)
+    assert far.labels.max() == 0
+    # A bead against the +y wall resting on z = -side/2 appears at the TOP once turned.
+    turned = render(positions * [1, -1, 1], [2.5 * MM], [0], length=0.06, side=SIDE,
+                    facing_wall=1, camera=camera)
+    rows, _ = np.nonzero(turned.labels == 1)
+    assert rows.mean() + 0.5 == pytest.approx(25, abs=0.05)
+
+
+def test_image_colours_follow_labels(wall_scene):
+    camera = Camera(px_per_mm=4.0, specular=0.0, behind_depth=1 * MM)
+    photo = render(wall_scene["positions"], wall_scene["radii"], wall_scene["species"],
+                   length=wall_scene["length"], side=SIDE, facing_wall=-1, camera=camera)
+    m = camera.margin_px
+    inner = photo.image[m:m + photo.labels.shape[0], m:m + photo.labels.shape[1]].astype(int)
+    a, b, void = photo.labels == 1, photo.labels == 2, photo.labels == 0
+    # Without highlights every bead pixel is its colour times a shading factor in
+    # [ambient, ambient + diffuse]: red dominates on A, blue on B; voids are the void colour.
+    assert np.all(inner[a][:, 0] > inner[a][:, 2])
+    assert np.all(inner[b][:, 2] > inner[b][:, 0])
+    np.testing.assert_array_equal(inner[void], np.broadcast_to(camera.void, inner[void].shape))
+    np.testing.assert_array_equal(photo.image[0, 0], camera.background)
+
+
+def test_tilted_photograph_has_same_truth_and_rotated_corners(wall_scene):
+    args = (wall_scene["positions"], wall_scene["radii"], wall_scene["species"])
+    kw = dict(length=wall_scene["length"], side=SIDE, facing_wall=-1)
+    level = render(*args, **kw, camera=Camera(px_per_mm=4.0))
+    tilted = render(*args, **kw, camera=Camera(px_per_mm=4.0, tilt_in_image=True),
+                    tilt=30 * DEG)
+    np.testing.assert_array_equal(tilted.labels, level.labels)
+    corners = tilted.corners_xy
+    top = corners[1] - corners[0]
+    assert math.atan2(top[1], top[0]) == pytest.approx(30 * DEG, abs=1e-12)  # right end lower
+    assert np.linalg.norm(top) == pytest.approx(480, abs=1e-9)
+    assert np.linalg.norm(corners[3] - corners[0]) == pytest.approx(72, abs=1e-9)
+    # Bead pixels in the tilted photograph: same count as in the truth to within the
+    # re-sampling at bead edges (a few per cent).
+    beads_tilted = np.sum(np.any(tilted.image != tilted.image[0, 0], axis=2)
+                          & ~np.all(tilted.image == Camera().void, axis=2))
+    assert beads_tilted == pytest.approx(np.sum(level.labels > 0), rel=0.03)
+
+
+def test_compiled_raster_equals_plain_python(wall_scene):
+    rng = np.random.default_rng(3)
+    centres = rng.random((12, 2)) * [30, 50]
+    radii = rng.uniform(2, 6, 12)
+    depths = rng.uniform(0, 10, 12)
+    labels = rng.integers(1, 3, 12).astype(np.int64)
+    truth = np.where(depths < 5, labels, 0).astype(np.uint8)
+    gains = np.where(depths < 5, 1.0, 0.5)
+    start = np.array([0, 12], dtype=np.int64)
+    beads = np.arange(12, dtype=np.int64)
+    interior = np.array([15.0, 25.0, math.cos(0.2), math.sin(0.2), 22.0, 10.0])
+    colours = np.array([[30, 30, 30], [200, 50, 40], [40, 80, 200], [230, 230, 230]], float)
+    light = np.array([-0.3, -0.4, -0.866]) / np.linalg.norm([-0.3, -0.4, -0.866])
+    half = (light + [0, 0, -1]) / np.linalg.norm(light + [0, 0, -1])
+    shading = np.array([0.35, 0.75, 0.25, 40.0, 0.8])
+    outputs = []
+    for kernel in (rasterise, rasterise.py_func):
+        image, lab = np.empty((30, 50, 3), np.float32), np.empty((30, 50), np.uint8)
+        status = kernel(centres, radii, depths, labels, truth, gains, start, beads, 30,
+                        interior, colours, light, half, shading, image, lab,
+                        np.empty((30, 50), np.int64), np.empty((30, 50)), True)
+        assert status == 0
+        outputs.append((image, lab))
+    np.testing.assert_array_equal(outputs[0][1], outputs[1][1])
+    np.testing.assert_allclose(outputs[0][0], outputs[1][0], atol=1e-3)
+    assert 0 < np.count_nonzero(outputs[0][1]) < outputs[0][1].size
+
+
+def test_noise_is_seeded_unbiased_and_independent_of_threads():
+    image = np.full((120, 150, 3), 100.0, np.float32)
+    out1, out2 = np.empty(image.shape, np.uint8), np.empty(image.shape, np.uint8)
+    finish(image, 0.0, 8.0, 5, out1)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        finish(image, 0.0, 8.0, 5, out2)
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(out1, out2)
+    noise = out1.astype(float) - 100.0
+    n = noise.size
+    # Rounding adds 1/12 grey level^2; mean within 5 standard errors.
+    assert abs(noise.mean()) < 5 * 8 / math.sqrt(n)
+    assert noise.std() == pytest.approx(math.sqrt(64 + 1 / 12), rel=0.02)
+    finish(image, 0.0, 8.0, 6, out2)
+    assert np.mean(out1 == out2) < 0.1
+
+
+def test_falloff_darkens_corners_by_the_given_fraction():
+    image = np.full((101, 201, 3), 200.0, np.float32)
+    out = np.empty(image.shape, np.uint8)
+    finish(image, 0.4, 0.0, 0, out)
+    assert out[50, 100, 0] == 200
+    # Corner pixel centre sits at 0.99 of the half-diagonal: 200 (1 - 0.4 * 0.99^2).
+    corner = 200 * (1 - 0.4 * ((50 ** 2 + 100 ** 2) / (0.25 * (101 ** 2 + 201 ** 2))))
+    assert out[0, 0, 0] == round(corner)
+
+
+def test_jpeg_bytes_decode_to_the_returned_image(wall_scene):
+    camera = Camera(px_per_mm=3.0, noise_sigma=8.0, blur_sigma=1.5, jpeg_quality=60,
+                    falloff=0.4, seed=11)
+    photo = render(wall_scene["positions"], wall_scene["radii"], wall_scene["species"],
+                   length=wall_scene["length"], side=SIDE, facing_wall=-1, camera=camera)
+    decoded = cv2.imdecode(np.frombuffer(photo.encoded, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    np.testing.assert_array_equal(decoded, photo.image)
+    again = render(wall_scene["positions"], wall_scene["radii"], wall_scene["species"],
+                   length=wall_scene["length"], side=SIDE, facing_wall=-1, camera=camera)
+    assert again.encoded == photo.encoded  # same seed, same file
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(facing_wall=0), "facing_wall must be -1 or"),
+    (dict(species=[2]), "species must be 0"),
+    (dict(positions=[[np.nan, 0, 0]]), "positions must be finite"),
+    (dict(radii=[0.0]), "radii must be finite and > 0"),
+])
+def test_bad_inputs_are_one_line_errors(kwargs, match):
+    args = dict(positions=[[0.01, 0, 0]], radii=[1 * MM], species=[0], facing_wall=-1)
+    args.update(kwargs)
+    with pytest.raises(SimulationError, match=match):
+        render(args["positions"], args["radii"], args["species"], length=0.05, side=SIDE,
+               facing_wall=args["facing_wall"])
+
+
+def test_bad_camera_is_one_line_error():
+    with pytest.raises(SimulationError, match="jpeg_quality must be an integer"):
+        Camera(jpeg_quality=101)
+    with pytest.raises(SimulationError, match="falloff must be in"):
+        Camera(falloff=1.0)
+
+
+def _truth_is(labels, grid=(4, 20)):
+    return intensity_of_segregation(*cell_counts(labels, grid))
+
+
+def test_shadowed_beads_behind_are_darker_and_labelled_by_colour(wall_scene):
+    args = (wall_scene["positions"], wall_scene["radii"], wall_scene["species"])
+    kw = dict(length=wall_scene["length"], side=SIDE, facing_wall=-1)
+    shown = render(*args, **kw, camera=Camera(px_per_mm=4.0, specular=0.0))
+    hidden = render(*args, **kw, camera=Camera(px_per_mm=4.0, specular=0.0, label_behind=False))
+    behind = (shown.labels > 0) & (hidden.labels == 0)
+    assert behind.sum() > 0.02 * behind.size  # beads behind show through the gaps
+    m = Camera().margin_px
+    inner = shown.image[m:m + behind.shape[0], m:m + behind.shape[1]].astype(float)
+    front = hidden.labels > 0
+    # Shadowed by behind_gain = 0.55: mean brightness well below the wall layer's.
+    assert inner[behind].sum(axis=1).mean() < 0.7 * inner[front].sum(axis=1).mean()
+
+
+def test_closed_loop_measured_is_matches_label_truth():
+    # render -> rockrotate.measure_image (A2's pipeline) with the tube interior given as the ROI
+    # (its automatic tube finder does not yet find these tubes: see the session report).
+    # Across scenes, 6 px/mm, noise 4, blur 0.8 px, JPEG 90, fall-off 20 %: the spec's 0.02 on
+    # the median; the largest single error is reported, not hidden.
+    measure = pytest.importorskip("rockrotate.measure")
+    errors = []
+    for seed in range(3):
+        scene = make_scene(seed, contrast=0.1 * (seed + 1))
+        camera = Camera(px_per_mm=6.0, noise_sigma=4.0, blur_sigma=0.8, jpeg_quality=90,
+                        falloff=0.2, seed=seed)
+        photo = render(scene["positions"], scene["radii"], scene["species"],
+                       length=scene["length"], side=SIDE, facing_wall=-1, camera=camera)
+        (x0, y0), (x1, y1) = photo.corners_xy[0], photo.corners_xy[2]
+        result = measure.measure_image(photo.image, grid=(4, 20),
+                                       roi=(int(x0), int(y0), int(x1), int(y1)))
+        errors.append(result.intensity_of_segregation - _truth_is(photo.labels))
+    assert np.median(np.abs(errors)) <= 0.02, errors
+    assert np.max(np.abs(errors)) <= 0.04, errors
