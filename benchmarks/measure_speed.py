@@ -58,10 +58,19 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
         imread_s, decoded = best_time(lambda: cv2.imread(str(path), cv2.IMREAD_COLOR), repeats)
         if decoded is None or decoded.shape[:2] != (HEIGHT, WIDTH):
             raise RuntimeError(f"{path}: cv2.imread failed")
+        try:   # warm-up outside the timing: imports, JIT compilation, caches
+            measure_image(path, grid=grid, scale=SCALES[-1])
+        except (ValueError, RuntimeError):
+            pass   # reported below, per scale
         rows = []
         for scale in SCALES:
-            seconds, result = best_time(
-                lambda s=scale: measure_image(path, grid=grid, scale=s), repeats)
+            try:
+                seconds, result = best_time(
+                    lambda s=scale: measure_image(path, grid=grid, scale=s), repeats)
+            except (ValueError, RuntimeError) as error:   # RockrotateError too: report it
+                rows.append(dict(scale=scale, seconds=None, ratio_to_imread=None,
+                                 error=f"{type(error).__name__}: {error}"))
+                continue
             rows.append(dict(
                 scale=scale, seconds=seconds, ratio_to_imread=seconds / imread_s,
                 intensity_of_segregation=result.intensity_of_segregation,
@@ -69,7 +78,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                                                    - truth.intensity_of_segregation),
                 fraction_a=result.fraction_a,
                 error_fraction_a=abs(result.fraction_a - truth.fraction_a),
-                cells_used=int(result.cells_used)))
+                cells_used=int(result.cells_used), error=None))
     full = rows[0]
     return dict(image=dict(width=WIDTH, height=HEIGHT, jpeg_quality=jpeg_quality,
                            file_bytes=size, beads=painted.params["n_beads"], seed=seed,
@@ -94,14 +103,18 @@ def format_report(figures: dict) -> str:
         " (not timed below)",
         "",
         f"cv2.imread          {figures['imread_seconds'] * 1e3:8.1f} ms",
-        f"measure_image(path) {figures['measure_seconds'] * 1e3:8.1f} ms   ratio "
-        f"{figures['ratio']:.2f}x  (target <= {figures['target_ratio']:.2f}x, aim "
-        f"{figures['aim_ratio']:.2f}x)",
+        (f"measure_image(path) {figures['measure_seconds'] * 1e3:8.1f} ms   ratio "
+         f"{figures['ratio']:.2f}x  (target <= {figures['target_ratio']:.2f}x, aim "
+         f"{figures['aim_ratio']:.2f}x)") if figures["ratio"] is not None
+        else "measure_image(path) failed",
         "",
         f"{'scale':>6} {'time ms':>9} {'x imread':>9} {'I_s':>8} {'|dI_s|':>8} "
         f"{'|dfrac_a|':>10} {'cells':>6}",
     ]
     for row in figures["scales"]:
+        if row["error"] is not None:
+            lines.append(f"{row['scale']:6.2f}   failed: {row['error']}")
+            continue
         lines.append(f"{row['scale']:6.2f} {row['seconds'] * 1e3:9.1f} "
                      f"{row['ratio_to_imread']:9.2f} {row['intensity_of_segregation']:8.4f} "
                      f"{row['error_intensity_of_segregation']:8.4f} "
@@ -125,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     figures = run(repeats=args.repeats, seed=args.seed, pattern=args.pattern,
                   grid=parse_grid(args.grid))
     print(json.dumps(figures, indent=2) if args.json else format_report(figures))
-    return 0
+    return 1 if any(row["error"] for row in figures["scales"]) else 0
 
 
 if __name__ == "__main__":
