@@ -511,8 +511,12 @@ def _pack(rng, length, height, radii_ab, site_prob, *, sweeps) -> dict:
     oy = np.repeat(by0[:, None], nbx, axis=1).ravel()
     ww = np.repeat(bw[None, :], nby, axis=0).ravel()
     hh = np.repeat(bh[:, None], nbx, axis=1).ravel()
-    x = ox[:, None] + rng.random((n_blocks, k)) * ww[:, None]
-    y = oy[:, None] + rng.random((n_blocks, k)) * hh[:, None]
+    # stratified positions: each site of a block in its own cell of a g x g sub-grid, so
+    # that the relaxation starts from fewer and smaller overlaps than uniform points give
+    g = int(math.ceil(math.sqrt(k)))
+    stratum = np.argsort(rng.random((n_blocks, g * g)), axis=1)[:, :k]
+    x = ox[:, None] + (stratum % g + rng.random((n_blocks, k))) * (ww[:, None] / g)
+    y = oy[:, None] + (stratum // g + rng.random((n_blocks, k))) * (hh[:, None] / g)
     p = site_prob(x / length, y / height)
     species = np.where(rng.random((n_blocks, k)) < p, 1, 2).astype(np.uint8)
     base = np.where(species == 1, r_a, r_b)
