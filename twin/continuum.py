@@ -66,7 +66,8 @@ class ContinuumConfig:
     diffusion_factor : float
         k in ``D = k R_1^2 gamma_dot`` [-] (Savage: 0.01).
     cells : int
-        Finite volumes across the layer.
+        Finite volumes across the layer. 48 puts the Table I I_s series within 8e-4 of a
+        288-cell solution (second-order convergence; far below the 0.02 of an image).
     cfl : float
         Fraction of the monotone time-step bound used by each Heun step, in (0, 0.5].
     px_per_mm : float
@@ -79,7 +80,7 @@ class ContinuumConfig:
     beta: float = 0.2
     alpha: float = 4.0
     diffusion_factor: float = SAVAGE_DIFFUSION_FACTOR
-    cells: int = 72
+    cells: int = 48
     cfl: float = 0.45
     px_per_mm: float = 5.0
     grid: tuple[int, int] = (4, 20)

@@ -1,12 +1,55 @@
-"""`twin sweep` (placeholder until implemented)."""
-from ..errors import SimulationError
+"""`twin sweep`: Table I (or any grid of pairs and lengths) into a summary.csv."""
+from __future__ import annotations
 
 
 def add_parser(subparsers):
-    parser = subparsers.add_parser("sweep", help="(not implemented yet)")
+    parser = subparsers.add_parser(
+        "sweep", help="simulate a grid of size ratios and tube lengths (Table I by default)",
+        description="Run one synthetic experiment per (size pair, length); finished runs are "
+        "skipped on restart; DIR/summary.csv has the columns of `rockrotate analyze --batch`.")
+    parser.add_argument("--size-ratios", nargs="+", default=None, metavar="PAIR",
+                        help="SMALL/LARGE in mm (e.g. 3/5) or ratios (e.g. 0.6, large bead "
+                        "--large-mm); default Table I: 2/5 2/4 3/5 2/3 3/4")
+    parser.add_argument("--large-mm", type=float, default=5.0,
+                        help="large bead for bare ratios [mm] (5)")
+    parser.add_argument("--lengths-cm", nargs="+", type=float, default=None, metavar="L",
+                        help="tube lengths [cm]; default Table I: 46 76 130 185 246")
+    parser.add_argument("--height-cm", type=float, default=1.8, help="flow height [cm] (1.8)")
+    parser.add_argument("--concentration", type=float, default=0.5,
+                        help="input fraction of small beads by volume (0.5)")
+    parser.add_argument("--rocks", type=int, default=None,
+                        help="rocks per trial (30 at the continuum rung, else 12)")
+    parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
+                        default="continuum", help="model rung (continuum)")
+    parser.add_argument("--seed", type=int, default=1, help="seed (1)")
+    parser.add_argument("--out", required=True, help="sweep folder (runs/ and summary.csv)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes for the per-run work (1)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="dask.distributed scheduler to run on instead of local workers")
     parser.set_defaults(handler=run)
     return parser
 
 
 def run(args) -> int:
-    raise SimulationError("'twin sweep' is not implemented yet")
+    import sys
+    import time
+
+    from ..experiments import require_fidelity
+    from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
+                         sweep_specs)
+
+    require_fidelity(args.fidelity)
+    pairs = (TABLE_ONE_PAIRS if args.size_ratios is None
+             else parse_size_ratios(args.size_ratios, large_mm=args.large_mm))
+    lengths = TABLE_ONE_LENGTHS_CM if args.lengths_cm is None else args.lengths_cm
+    specs = sweep_specs(pairs, lengths, height_cm=args.height_cm,
+                        concentration=args.concentration, rocks=args.rocks,
+                        fidelity=args.fidelity, seed=args.seed)
+    start = time.perf_counter()
+    summary = run_sweep(specs, args.out, workers=max(1, args.workers),
+                        scheduler=args.scheduler)
+    counts = summary["verdict"].value_counts().to_dict()
+    print(f"{len(summary)} runs -> {args.out}/summary.csv ({counts}) in "
+          f"{time.perf_counter() - start:.2f} s", file=sys.stderr)
+    return 0

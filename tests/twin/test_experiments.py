@@ -1,0 +1,129 @@
+"""Synthetic experiments: spec, continuum runs, folder layout, truth, metadata, resume, CLI."""
+import json
+import tomllib
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from rockrotate.config import read_experiment_toml
+from rockrotate.grid import cell_counts
+from rockrotate.io.experiment import find_images
+from rockrotate.mixing import intensity_of_segregation
+from twin.cli import main
+from twin.errors import SimulationError
+from twin.experiments import (ExperimentSpec, continuum_experiment, require_fidelity, toml_text,
+                              write_continuum_experiment)
+from twin.render import Camera
+
+
+def test_spec_validation_and_name():
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=46)
+    assert spec.name == "d3-5_L46_H1.8"
+    assert ExperimentSpec(small_mm=2, large_mm=3, length_cm=76, concentration=0.3).name == \
+        "d2-3_L76_H1.8_c0.3"
+    with pytest.raises(SimulationError, match="small_mm must be smaller than large_mm = 3"):
+        ExperimentSpec(small_mm=5, large_mm=3, length_cm=46)
+    with pytest.raises(SimulationError, match="fidelity must be one of"):
+        ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, fidelity="exact")
+    with pytest.raises(SimulationError, match="length_cm must be a number > 0"):
+        ExperimentSpec(small_mm=3, large_mm=5, length_cm=float("nan"))
+
+
+@pytest.mark.parametrize("fidelity", ["periodic", "tube"])
+def test_dem_rungs_say_they_need_the_engine(fidelity):
+    with pytest.raises(SimulationError, match=f"--fidelity {fidelity}: not available yet: "
+                                              "needs the DEM engine"):
+        require_fidelity(fidelity)
+
+
+def test_toml_text_round_trips_through_tomllib():
+    data = {"a": 1, "b": 0.1, "c": "x\"y", "d": [1, 2.5], "e": True, "f": None,
+            "t": {"g": 3, "u": {"h": "deep"}}}
+    parsed = tomllib.loads(toml_text(data))
+    assert parsed == {**data, "f": "none"}
+
+
+def test_continuum_experiment_table_and_verdicts():
+    short = continuum_experiment(ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rocks=30))
+    assert len(short.table) == 60
+    assert set(short.table.trial) == {"rock_rotate", "control"}
+    # Same keys as rockrotate analyze: 0-based steps within trial and side.
+    rr_left = short.table[(short.table.trial == "rock_rotate") & (short.table.side == "left")]
+    assert rr_left.step.tolist() == list(range(15))
+    assert short.verdict.verdict == "mixed"
+    # 30 m: every leg segregates fully (f/f_c = 0.14): rock_rotate indistinguishable.
+    long = continuum_experiment(ExperimentSpec(small_mm=3, large_mm=5, length_cm=3000, rocks=30))
+    assert long.verdict.verdict == "segregated"
+
+
+def test_experiment_folder_files_metadata_and_determinism(tmp_path):
+    spec = ExperimentSpec(small_mm=2, large_mm=4, length_cm=76, rocks=30, seed=3)
+    verdict = write_continuum_experiment(spec, tmp_path / "exp")
+    exp = tmp_path / "exp"
+    truth = pd.read_csv(exp / "truth.csv")
+    assert list(truth.columns[:5]) == ["trial", "side", "step", "rock",
+                                       "intensity_of_segregation"]
+    assert truth.filter(like="wall_c_r").shape[1] == 4
+    twin = tomllib.loads((exp / "twin.toml").read_text())
+    assert twin["seed"] == 3 and twin["twin_version"]
+    assert twin["experiment"]["small_mm"] == 2 and twin["continuum"]["beta"] == 0.2
+    assert twin["protocol"]["rocks"] == 30
+    meta = read_experiment_toml(exp / "experiment.toml")
+    assert meta["length_cm"] == 76 and meta["name"] == spec.name
+    stored = json.loads((exp / "verdict.json").read_text())
+    assert stored["verdict"] == verdict["verdict"] == "mixed"
+    assert stored["experiment"]["f_over_fc"] == pytest.approx(
+        100 * 1.8 / ((0.2 + 0.5 * 4) * 76 * 0.5 * 0.5), rel=1e-12)  # Eq. 16, paper constants
+    # Same seed, same folder: identical bytes.
+    write_continuum_experiment(spec, tmp_path / "again")
+    for name in ("truth.csv", "twin.toml", "verdict.json", "experiment.toml"):
+        assert (exp / name).read_bytes() == (tmp_path / "again" / name).read_bytes()
+    with pytest.raises(SimulationError, match="holds a different experiment"):
+        write_continuum_experiment(ExperimentSpec(small_mm=2, large_mm=4, length_cm=130,
+                                                  rocks=30), exp)
+
+
+def test_photographs_folder_is_readable_by_rockrotate_and_resumes(tmp_path):
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=15, rocks=4, seed=2)
+    camera = Camera(px_per_mm=4.0, jpeg_quality=90, noise_sigma=2.0)
+    exp = tmp_path / "exp"
+    write_continuum_experiment(spec, exp, photographs=True, camera=camera)
+    found = find_images(exp)
+    assert not found.problems
+    assert len(found.images) == 8
+    truth = pd.read_csv(exp / "truth.csv")
+    merged = found.images.merge(truth, on=["trial", "side", "step"], validate="one_to_one")
+    assert len(merged) == 8
+    # Every photograph's label image gives the truth row's label I_s exactly.
+    for row in merged.itertuples():
+        labels = cv2.imread(str(exp / "truth" / "labels" / row.trial / row.side /
+                                f"step_{row.step:03d}.png"), cv2.IMREAD_UNCHANGED)
+        assert labels.shape == (72, 600)
+        assert intensity_of_segregation(*cell_counts(labels, (4, 20))) == \
+            row.label_intensity_of_segregation
+    # Resume: a photograph lost in a killed run is rendered again, the others are kept.
+    lost = exp / "rock_rotate" / "left" / "step_001.jpg"
+    kept = exp / "control" / "right" / "step_000.jpg"
+    kept_time = kept.stat().st_mtime_ns
+    lost.unlink()
+    (exp / "truth" / "labels" / "rock_rotate" / "left" / "step_001.png").unlink()
+    write_continuum_experiment(spec, exp, photographs=True, camera=camera)
+    assert lost.exists() and kept.stat().st_mtime_ns == kept_time
+    assert pd.read_csv(exp / "truth.csv").equals(truth)
+
+
+def test_twin_experiment_cli(tmp_path, capsys):
+    out = tmp_path / "exp"
+    code = main(["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
+                 "--seed", "4", "--out", str(out)])
+    assert code == 0
+    assert "verdict mixed" in capsys.readouterr().err
+    assert (out / "truth.csv").exists() and (out / "verdict.json").exists()
+    code = main(["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
+                 "--fidelity", "periodic", "--out", str(tmp_path / "p")])
+    assert code == 1
+    assert capsys.readouterr().err.strip() == (
+        "twin: error: --fidelity periodic: not available yet: needs the DEM engine")
+    assert not (tmp_path / "p").exists()
