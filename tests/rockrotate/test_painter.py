@@ -89,12 +89,28 @@ def test_coverage_is_a_dense_packing(paint, seed, small_tube):
 
 
 @pytest.mark.parametrize("volume_fraction_a", [0.3, 0.5, 0.7])
-def test_fraction_a_of_a_mixture_is_its_volume_fraction(paint, volume_fraction_a, small_tube):
-    # Thin wall layer: area fraction = volume fraction. Tolerance 0.035: ~1800 beads give a
-    # binomial spread of the area fraction of about 0.01 (3 sigma 0.03), plus the bias of
-    # beads hidden behind neighbours (measured < 0.01).
+def test_bead_sites_are_a_with_the_pattern_probability(paint, volume_fraction_a, small_tube):
+    # Mixed pattern: a site is A with p = (phi / r_a^2) / (phi / r_a^2 + (1 - phi) / r_b^2),
+    # independently: the count of A is binomial, asserted within 3 sigma.
     painted = paint(seed=11, volume_fraction_a=volume_fraction_a, **small_tube)
-    assert painted.truth().fraction_a == pytest.approx(volume_fraction_a, abs=0.035)
+    species = painted.beads["species"][painted.beads["front"]]
+    wa, wb = volume_fraction_a / 7.0**2, (1 - volume_fraction_a) / 12.0**2
+    p = wa / (wa + wb)
+    sigma = math.sqrt(p * (1 - p) / species.size)
+    assert np.mean(species == 1) == pytest.approx(p, abs=3 * sigma)
+
+
+@pytest.mark.parametrize("volume_fraction_a", [0.3, 0.5, 0.7])
+def test_fraction_a_is_the_area_of_the_beads_painted(paint, volume_fraction_a, small_tube):
+    # The truth's fraction of A equals the projected area of the A beads placed (wall area
+    # fraction = volume fraction, so its expectation is volume_fraction_a), up to the
+    # residual overlaps of the packing, where a small bead's centre is nearer the camera
+    # than a large bead's rim: measured +0.008, bound 0.015.
+    painted = paint(seed=11, volume_fraction_a=volume_fraction_a, **small_tube)
+    front = painted.beads["front"]
+    area = painted.beads["r"][front] ** 2
+    area_a = area[painted.beads["species"][front] == 1].sum() / area.sum()
+    assert painted.truth().fraction_a == pytest.approx(area_a, abs=0.015)
 
 
 def test_small_beads_are_small(mixed_tube):
