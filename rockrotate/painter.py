@@ -28,7 +28,8 @@ Scene model (tube frame, in pixels; nothing here knows about the segmentation)
   back layer is dimmed to 6-15 % (in shadow) and has no highlight.
 - Camera: illumination fall-off (linear across the tube, fixed in the image frame), optional
   wall glare band (a white veil on the wall), white balance, a Gaussian PSF (lens + the
-  D200's anti-aliasing filter, ``optics_sigma``, plus ``blur_sigma``), the sRGB tone curve,
+  D200's anti-aliasing filter, ``optics_sigma``, plus ``blur_sigma``), optionally a Bayer
+  mosaic and its demosaicing, the sRGB tone curve,
   Gaussian sensor noise, 8-bit quantisation and optionally a JPEG round trip (4:2:0 chroma).
 
 Truth
@@ -167,7 +168,8 @@ class PaintedTube:
             useful=useful, count_a=count_a, count_b=count_b, cells_used=int(useful.sum()))
 
 
-# The issue's hard cases, one departure from a clean photograph each (combine with a pattern).
+# The issue's hard cases, one departure from a clean photograph each (combine with a pattern),
+# and one of several milder departures together.
 HARD_CASES: dict[str, dict] = {
     "falloff_40": dict(illumination_falloff=0.40),
     "noise_8": dict(noise_sigma=8.0 / 255.0),
@@ -186,6 +188,10 @@ HARD_CASES: dict[str, dict] = {
     "tilt_-30": dict(tilt_deg=-30.0),
     "tilt_+35": dict(tilt_deg=35.0),
     "tilt_-35": dict(tilt_deg=-35.0),
+    # a real photograph has several milder defects at once
+    "combined": dict(illumination_falloff=0.25, noise_sigma=4.0 / 255.0, jpeg_quality=85,
+                     blur_sigma=0.7, white_balance=(1.1, 1.0, 0.9), specular=0.7,
+                     tilt_deg=-8.0, demosaic=True),
 }
 
 
@@ -198,7 +204,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
                jpeg_quality: int | None = None, blur_sigma: float = 0.0,
                white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0),
                specular: float = 0.35, wall_glare: float = 0.0,
-               optics_sigma: float = _OPTICS_SIGMA) -> PaintedTube:
+               optics_sigma: float = _OPTICS_SIGMA, demosaic: bool = False) -> PaintedTube:
     """Paint a photograph of a bead-filled tube and its exact per-pixel truth.
 
     Parameters
@@ -243,6 +249,9 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
         which is then labelled 0), >= 0.
     optics_sigma : float
         Lens and anti-aliasing-filter PSF [px], >= 0.
+    demosaic : bool
+        Sample the picture through an RGGB Bayer mosaic and demosaic it bilinearly (colour
+        fringes at edges, as in a camera's own JPEG).
 
     Returns
     -------
@@ -260,7 +269,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
                 illumination_falloff=illumination_falloff, noise_sigma=noise_sigma,
                 jpeg_quality=jpeg_quality, blur_sigma=blur_sigma,
                 white_balance=tuple(white_balance), specular=specular, wall_glare=wall_glare,
-                optics_sigma=optics_sigma)
+                optics_sigma=optics_sigma, demosaic=bool(demosaic))
     _check_args(args)
     # independent streams, so that e.g. noise or tilt never shift the packing
     rng_pack, rng_look, rng_noise = (np.random.default_rng(s)
@@ -339,6 +348,8 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
         import cv2
         radiance = cv2.GaussianBlur(radiance, (0, 0), sigmaX=sigma, sigmaY=sigma,
                                     borderType=cv2.BORDER_REFLECT)
+    if demosaic:
+        radiance = _bayer_round_trip(radiance)
     encoded = _linear_to_srgb(radiance)
     if noise_sigma > 0:
         saturated = radiance >= 1.0          # a saturated photosite reads full scale
@@ -759,6 +770,22 @@ def _illumination(corners_xy, shape, falloff, angle):
          + (np.arange(h, dtype=np.float32)[:, None] + 0.5) * np.float32(direction[1]) - lo)
     t = np.clip(t / np.float32(hi - lo), 0.0, 1.0)
     return (1.0 - falloff * t).astype(np.float32)
+
+
+def _bayer_round_trip(radiance):
+    """Linear RGB -> RGGB mosaic -> bilinear demosaic (OpenCV) -> linear RGB, in [0, 1]."""
+    import cv2
+
+    rgb = np.clip(radiance, 0.0, 1.0)
+    mosaic = np.empty(rgb.shape[:2], dtype=np.float32)
+    mosaic[0::2, 0::2] = rgb[0::2, 0::2, 0]
+    mosaic[0::2, 1::2] = rgb[0::2, 1::2, 1]
+    mosaic[1::2, 0::2] = rgb[1::2, 0::2, 1]
+    mosaic[1::2, 1::2] = rgb[1::2, 1::2, 2]
+    raw = np.rint(mosaic * 65535.0).astype(np.uint16)
+    # OpenCV names the pattern by its second row: "BayerBG" is the RGGB layout
+    out = cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB)
+    return out.astype(np.float32) * np.float32(1.0 / 65535.0)
 
 
 def _jpeg_round_trip(image, quality):

@@ -54,11 +54,12 @@ def test_level_tube_image_labels_are_the_tube_labels_inside_the_roi(mixed_tube):
 
 
 def test_labels_are_geometry_and_do_not_depend_on_camera_defects(paint, small_tube):
-    # Noise, blur, JPEG, fall-off, cast and highlights change the picture, never the truth.
+    # Noise, blur, Bayer mosaic, JPEG, fall-off, cast and highlights change the picture,
+    # never the truth.
     clean = paint(seed=5, **small_tube)
     spoilt = paint_tube(seed=5, noise_sigma=8 / 255, blur_sigma=1.5, jpeg_quality=60,
                         illumination_falloff=0.4, white_balance=(1.3, 1.0, 0.7), specular=1.6,
-                        **small_tube)
+                        demosaic=True, **small_tube)
     np.testing.assert_array_equal(clean.labels, spoilt.labels)
     assert not np.array_equal(clean.image, spoilt.image)
     assert spoilt.jpeg_bytes[:2] == b"\xff\xd8"
@@ -225,7 +226,7 @@ def test_hard_cases_cover_the_issue_list():
     assert HARD_CASES["noise_8"]["noise_sigma"] == pytest.approx(8 / 255)
     assert HARD_CASES["jpeg_60"]["jpeg_quality"] == 60
     assert HARD_CASES["blur_1.5"]["blur_sigma"] == 1.5
-    tilts = sorted(c["tilt_deg"] for c in HARD_CASES.values() if "tilt_deg" in c)
+    tilts = sorted(c["tilt_deg"] for name, c in HARD_CASES.items() if name.startswith("tilt"))
     assert tilts == [-35.0, -30.0, 30.0, 35.0]
 
 
