@@ -800,9 +800,14 @@ def _jpeg_round_trip(image, quality):
 
 
 def _tube_frame_labels(beads, length, height, wall_glare, glare_phase, wb_min):
-    """Truth on the tube's own pixel grid (the same geometry, unrotated)."""
-    ids = _zbuffer((height, length), beads["xy"], beads["r"], beads["z"])
-    labels = _labels_from_ids(ids, beads)
+    """Truth on the tube's own pixel grid (the same geometry, unrotated).
+
+    Only the front layer can give a label, and no back bead is ever nearer than a front one
+    at a pixel that a front bead covers, so the back layer is left out.
+    """
+    front = {k: beads[k][beads["front"]] for k in ("xy", "r", "z", "species", "front")}
+    ids = _zbuffer((height, length), front["xy"], front["r"], front["z"])
+    labels = _labels_from_ids(ids, front)
     if wall_glare > 0:
         v = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
         u = (np.arange(length, dtype=np.float32)[None, :] + 0.5) / length
