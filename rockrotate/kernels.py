@@ -1,0 +1,213 @@
+"""Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
+count them per cell in one pass.
+
+Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
+the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
+twin): ``nogil``, ``cache``, numpy error model, fastmath off.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+JIT = dict(nogil=True, cache=True, error_model="numpy")
+JIT_PARALLEL = {**JIT, "parallel": True}
+
+
+@njit(**JIT)
+def _classify_pixel(r, g, b, ltab, w_shift, lut, u_lo, u_scale, w_lo, w_scale, sat):
+    """Label 0/1/2 of one pixel from its raw channel values (see ``classify_tube``)."""
+    if r >= sat or g >= sat or b >= sat:
+        return 0
+    lr = ltab[r]
+    lg = ltab[g]
+    lb = ltab[b]
+    u1 = (lr - lg) * 0.7071067811865476
+    u2 = (lr + lg - 2.0 * lb) * 0.4082482904638631
+    w = (lr + lg + lb) * (1.0 / 3.0) - w_shift
+    nu = lut.shape[0]
+    nw = lut.shape[2]
+    i1 = int(math.floor((u1 - u_lo) * u_scale))
+    i2 = int(math.floor((u2 - u_lo) * u_scale))
+    i3 = int(math.floor((w - w_lo) * w_scale))
+    i1 = min(max(i1, 0), nu - 1)
+    i2 = min(max(i2, 0), nu - 1)
+    i3 = min(max(i3, 0), nw - 1)
+    return lut[i1, i2, i3]
+
+
+@njit(**JIT_PARALLEL)
+def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell,
+                  row_counts, labels, write_labels):
+    """Classify every tube-frame pixel and count labels per (tube row, cell column).
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) uint8 or uint16
+        The photograph, RGB.
+    ltab : (2**bits,) float64
+        ``log(linear(value) + eps)`` per raw channel value.
+    frame : (7,) float64
+        ``origin_x, origin_y, along_x, along_y, across_x, across_y`` [px] and unused.
+        Tube-frame pixel (i, j) samples image pixel ``floor(origin + (j + .5) along
+        + (i + .5) across)``.
+    poly : (4, 4) float64
+        Illumination field ``f = sum coef[d, e] p**d q**e`` (log), with
+        ``p = (j + .5) / n_cols - .5`` and ``q = (i + .5) / n_rows - .5``.
+    lut : (nu, nu, nw) uint8
+        Label per quantised ``(u1, u2, w - f)``.
+    lut_axes : (4,) float64
+        ``u_lo, u_scale, w_lo, w_scale``: bin = floor((value - lo) * scale).
+    sat : int
+        Raw value at which a channel counts as clipped (label 0).
+    row_cell : (n_rows,) int64, col_cell : (n_cols,) int64
+        Cell row of each tube row, cell column of each tube column (``grid.cell_index``).
+    row_counts : (n_rows, n_cell_cols, 2) int64, zeroed
+        Output: pixels of A (``[..., 0]``) and B (``[..., 1]``) per tube row and cell column.
+    labels : (n_rows, n_cols) uint8, or (1, 1) when ``write_labels`` is False
+        Output label image of the tube frame.
+    write_labels : bool
+
+    Returns
+    -------
+    int
+        Number of tube-frame pixels that fell outside the image (labelled 0).
+    """
+    n_rows = row_cell.shape[0]
+    n_cols = col_cell.shape[0]
+    h = rgb.shape[0]
+    w = rgb.shape[1]
+    ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
+    u_lo, u_scale, w_lo, w_scale = lut_axes[0], lut_axes[1], lut_axes[2], lut_axes[3]
+    outside = 0
+    for i in prange(n_rows):
+        q = (i + 0.5) / n_rows - 0.5
+        c0 = poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))
+        c1 = poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))
+        c2 = poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))
+        c3 = poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))
+        bx = ox + (i + 0.5) * cx + 0.5 * ax
+        by = oy + (i + 0.5) * cy + 0.5 * ay
+        miss = 0
+        for j in range(n_cols):
+            x = bx + j * ax
+            y = by + j * ay
+            col = int(math.floor(x))
+            row = int(math.floor(y))
+            label = 0
+            if 0 <= row < h and 0 <= col < w:
+                p = (j + 0.5) / n_cols - 0.5
+                shift = c0 + p * (c1 + p * (c2 + p * c3))
+                label = _classify_pixel(rgb[row, col, 0], rgb[row, col, 1], rgb[row, col, 2],
+                                        ltab, shift, lut, u_lo, u_scale, w_lo, w_scale, sat)
+            else:
+                miss += 1
+            if label > 0:
+                row_counts[i, col_cell[j], label - 1] += 1
+            if write_labels:
+                labels[i, j] = label
+        outside += miss
+    return outside
+
+
+@njit(**JIT_PARALLEL)
+def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
+              shade_floor, lut):
+    """Fill ``lut`` (nu, nu, nw) with a label per bin of ``(u1, u2, w)``.
+
+    When ``shade_floor[0]`` is finite (two distinct hues), the bin takes the colour, A or B,
+    whose components' chromaticity marginal is the more probable at its (u1, u2), or 0 when
+    its ``w`` lies below that colour's floor ``shade_floor[label]``. Otherwise (hues too
+    alike) it takes the class (0, 1, 2) of largest posterior mass summed over its components.
+
+    Parameters
+    ----------
+    means : (K, 3) float64
+        Component means in (u1, u2, w).
+    precisions : (K, 3, 3) float64
+        Inverse covariances.
+    log_norms : (K,) float64
+        ``log(weight) - 0.5 log det(2 pi cov)`` per component.
+    precisions_u, log_norms_u : (K, 2, 2), (K,) float64
+        The same for the chromaticity marginal (u1, u2).
+    classes : (K,) int64
+        Label 0/1/2 of each component.
+    lut_axes : (4,) float64
+        ``u_lo, u_scale, w_lo, w_scale``; bin centres are ``lo + (k + .5) / scale``.
+    shade_floor : (3,) float64
+        ``[flag, floor_a, floor_b]``: flag finite selects the two-hue rule.
+    lut : (nu, nu, nw) uint8
+        Output.
+    """
+    k_count = means.shape[0]
+    u_lo, u_scale, w_lo, w_scale = lut_axes[0], lut_axes[1], lut_axes[2], lut_axes[3]
+    two_hues = math.isfinite(shade_floor[0])
+    for a in prange(nu):
+        x0 = u_lo + (a + 0.5) / u_scale
+        mass = np.zeros(3)
+        side = 1
+        for b in range(nu):
+            x1 = u_lo + (b + 0.5) / u_scale
+            for c in range(nw):
+                x2 = w_lo + (c + 0.5) / w_scale
+                best = -1e300
+                for k in range(k_count):
+                    d0 = x0 - means[k, 0]
+                    d1 = x1 - means[k, 1]
+                    d2 = x2 - means[k, 2]
+                    pr = precisions[k]
+                    m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
+                         + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
+                    score = log_norms[k] - 0.5 * m
+                    if score > best:
+                        best = score
+                mass[0] = 0.0
+                mass[1] = 0.0
+                mass[2] = 0.0
+                for k in range(k_count):
+                    d0 = x0 - means[k, 0]
+                    d1 = x1 - means[k, 1]
+                    d2 = x2 - means[k, 2]
+                    pr = precisions[k]
+                    m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
+                         + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
+                    mass[classes[k]] += math.exp(log_norms[k] - 0.5 * m - best)
+                if two_hues:
+                    # the hue alone (chromaticity marginal of the A and B components) picks
+                    # the colour; the colour's floor then splits lit beads from shadow
+                    if c == 0:
+                        ma = 0.0
+                        mb = 0.0
+                        top = -1e300
+                        for k in range(k_count):
+                            if classes[k] == 0:
+                                continue
+                            d0 = x0 - means[k, 0]
+                            d1 = x1 - means[k, 1]
+                            pu = precisions_u[k]
+                            m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
+                            score = log_norms_u[k] - 0.5 * m
+                            if score > top:
+                                top = score
+                        for k in range(k_count):
+                            if classes[k] == 0:
+                                continue
+                            d0 = x0 - means[k, 0]
+                            d1 = x1 - means[k, 1]
+                            pu = precisions_u[k]
+                            m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
+                            if classes[k] == 1:
+                                ma += math.exp(log_norms_u[k] - 0.5 * m - top)
+                            else:
+                                mb += math.exp(log_norms_u[k] - 0.5 * m - top)
+                        side = 1 if ma >= mb else 2
+                    label = side if x2 >= shade_floor[side] else 0
+                else:
+                    label = 0
+                    if mass[1] > mass[label]:
+                        label = 1
+                    if mass[2] > mass[label]:
+                        label = 2
+                lut[a, b, c] = label

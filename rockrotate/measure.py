@@ -1,0 +1,397 @@
+"""Photograph -> intensity of segregation: find the tube, classify, count per cell, Eq. 13.
+
+:func:`measure_image` is the orchestration; the pieces are :mod:`rockrotate.tube` (geometry),
+:mod:`rockrotate.segment` (colour model), :mod:`rockrotate.kernels` (one fused pass that
+classifies tube-frame pixels through a look-up table and counts them per cell, without warping
+the image), :mod:`rockrotate.grid` (cells) and :mod:`rockrotate.mixing` (indices).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import RockrotateError
+from .grid import cell_index
+from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of_segregation,
+                     lacey_index, useful_cells)
+from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
+from .segment import lookup_table, poly_matrix
+from .tube import TubeGeometry, find_tube, tube_from_roi
+
+__all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
+
+SAMPLE_PIXELS = 12_000   # tube pixels drawn to fit the colour model [-]
+_SIZE_WINDOWS = 4        # tube windows used to tell the small beads from the large ones
+
+
+@dataclass(frozen=True)
+class ImageMeasurement:
+    """Result of :func:`measure_image` for one photograph.
+
+    Attributes
+    ----------
+    intensity_of_segregation : float
+        I_s (Eq. 13) [-].
+    fraction_a : float
+        Bead pixels of colour A over all bead pixels in the tube region [-].
+    lacey : float
+        Lacey index with infinite particles per cell (``mixing.lacey_index``) [-].
+    cells_used : int
+        Useful cells N.
+    concentrations : ndarray of shape (R, C)
+        C_i [-]; NaN exactly where ``useful`` is False.
+    useful : ndarray of shape (R, C), bool
+    count_a, count_b : ndarray of shape (R, C), int64
+        Bead pixels of A and B per cell [px].
+    grid : (int, int)
+        (rows, cols).
+    tube : TubeGeometry
+        Tube interior in the analysed image (``corners_xy``, ``angle_deg``).
+    scale : float
+        Analysed size over stored size [-].
+    model : ColourModel
+        Colour model used.
+    labels : ndarray of shape (height_px, length_px), uint8, or None
+        Tube-frame label image (0 neither, 1 A, 2 B), when asked for.
+    path : str or None
+        Source file, if the image came from one.
+    """
+
+    intensity_of_segregation: float
+    fraction_a: float
+    lacey: float
+    cells_used: int
+    concentrations: NDArray[np.float64]
+    useful: NDArray[np.bool_]
+    count_a: NDArray[np.int64]
+    count_b: NDArray[np.int64]
+    grid: tuple[int, int]
+    tube: TubeGeometry
+    scale: float = 1.0
+    model: ColourModel | None = field(default=None, repr=False)
+    labels: NDArray[np.uint8] | None = field(default=None, repr=False)
+    path: str | None = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (NaN as None)."""
+        conc = [[None if not np.isfinite(v) else float(v) for v in row]
+                for row in np.atleast_2d(self.concentrations)]
+        return dict(path=self.path, intensity_of_segregation=float(self.intensity_of_segregation),
+                    fraction_a=float(self.fraction_a), lacey=float(self.lacey),
+                    cells_used=int(self.cells_used), grid=list(self.grid),
+                    concentrations=conc, count_a=self.count_a.tolist(),
+                    count_b=self.count_b.tolist(), useful=self.useful.tolist(),
+                    tube=self.tube.to_dict(), scale=float(self.scale),
+                    colour_a=self.model.colour_a if self.model else None,
+                    colour_b=self.model.colour_b if self.model else None)
+
+
+# --------------------------------------------------------------------------- loading
+def _as_rgb(image) -> tuple[NDArray, str | None]:
+    """Array or path -> RGB uint8/uint16 array (never a modified input) and the path."""
+    if isinstance(image, (str, os.PathLike)):
+        from .io.images import read_image
+
+        return read_image(image), str(image)
+    arr = np.asarray(image)
+    if arr.ndim == 2:
+        arr = np.repeat(arr[:, :, None], 3, axis=2)
+    elif arr.ndim == 3 and arr.shape[2] == 4:
+        arr = arr[:, :, :3]
+    elif arr.ndim == 3 and arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise RockrotateError(f"image must be (H, W), (H, W, 3) or (H, W, 4), got shape "
+                              f"{np.shape(image)}")
+    if arr.shape[0] < 8 or arr.shape[1] < 8:
+        raise RockrotateError(f"image is {arr.shape[1]}x{arr.shape[0]} px, too small "
+                              f"(need at least 8 px a side)")
+    if arr.dtype not in (np.uint8, np.uint16):
+        from skimage.util import img_as_float32
+
+        f = img_as_float32(arr)
+        if not np.all(np.isfinite(f)):
+            raise RockrotateError("image holds NaN or infinite values")
+        arr = np.round(np.clip(f, 0.0, 1.0) * 65535.0).astype(np.uint16)
+    return arr, None
+
+
+def _load(image, scale: float) -> tuple[NDArray, str | None]:
+    if not (0.0 < scale <= 1.0):
+        raise RockrotateError(f"scale must be in (0, 1], got {scale!r}")
+    if isinstance(image, (str, os.PathLike)) and scale in (0.5, 0.25, 0.125):
+        from .io.images import read_image
+
+        return read_image(image, reduce=int(round(1 / scale))), str(image)
+    rgb, path = _as_rgb(image)
+    if scale != 1.0:
+        import cv2
+
+        h, w = rgb.shape[:2]
+        size = (max(8, int(round(w * scale))), max(8, int(round(h * scale))))
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    return rgb, path
+
+
+@dataclass
+class _Prepared:
+    rgb: NDArray
+    name: str
+    path: str | None
+    tube: TubeGeometry
+    sample: _Sample
+
+
+def _prepare(image, *, roi, scale) -> _Prepared:
+    rgb, path = _load(image, scale)
+    name = path or "image"
+    if roi is not None:
+        roi_scaled = roi if scale == 1.0 else [int(round(v * scale)) for v in roi]
+        tube = tube_from_roi(roi_scaled, rgb.shape)
+    else:
+        tube = find_tube(rgb, name=name)
+    return _Prepared(rgb=rgb, name=name, path=path, tube=tube, sample=_draw_sample(rgb, tube, name))
+
+
+def _draw_sample(rgb, tube: TubeGeometry, name: str) -> _Sample:
+    """Tube pixels on a regular tube-frame lattice: features and illumination design."""
+    n_rows, n_cols = tube.shape
+    step = max(1.0, math.sqrt(n_rows * n_cols / SAMPLE_PIXELS))
+    i = np.arange(step / 2, n_rows, step)
+    j = np.arange(step / 2, n_cols, step)
+    ii, jj = np.meshgrid(i, j, indexing="ij")
+    rc = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    xy = tube.tube_to_image(rc)
+    col = np.floor(xy[:, 0]).astype(np.int64)
+    row = np.floor(xy[:, 1]).astype(np.int64)
+    inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
+    pix = rgb[row[inside], col[inside]]
+    sat = np.iinfo(rgb.dtype).max
+    ok = ~np.any(pix >= sat, axis=1)
+    pix = pix[ok]
+    if pix.shape[0] < 50:
+        raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
+                              f"({pix.shape[0]}) to fit a colour model")
+    pq = np.stack([rc[inside][ok, 1] / n_cols - 0.5, rc[inside][ok, 0] / n_rows - 0.5], axis=1)
+    return _Sample(feat=features(pix), design=_design(pq), coef=np.zeros(_design(pq).shape[1]))
+
+
+# --------------------------------------------------------------------------- classification
+def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
+                        grid=(1, 1), labels: bool = False):
+    """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
+
+    Parameters
+    ----------
+    rgb : ndarray (H, W, 3), uint8 or uint16
+    tube : TubeGeometry
+    model : ColourModel
+    coef : ndarray
+        Illumination field coefficients (``segment`` polynomial terms).
+    grid : (rows, cols)
+    labels : bool
+        Also return the tube-frame label image.
+
+    Returns
+    -------
+    count_a, count_b : ndarray of shape (rows, cols), int64
+    label_image : ndarray of shape tube.shape, uint8, or None
+    """
+    from .kernels import classify_tube
+
+    rows, cols = grid
+    row_cell, col_cell = cell_index(tube.shape, grid)
+    lut, axes = lookup_table(model)
+    ltab = log_table(8 if rgb.dtype == np.uint8 else 16)
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], 0.0])
+    row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
+    out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
+    classify_tube(rgb, ltab, frame, poly_matrix(coef), lut, axes, int(np.iinfo(rgb.dtype).max),
+                  row_cell, col_cell, row_counts, out, labels)
+    edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
+    counts = np.add.reduceat(row_counts, edges, axis=0)
+    return counts[..., 0], counts[..., 1], (out if labels else None)
+
+
+def _lit_face_area(mask, w) -> tuple[float, int]:
+    """Median area [px] of the lit faces of the beads in ``mask``, and how many were seen.
+
+    A bead is a shaded sphere: its lit face (pixels of its colour at least as bright as the
+    colour's median) is one blob, separated from the neighbours' faces by their darker rims,
+    so the blob area scales with the bead's cross-section whether or not beads of one colour
+    touch. ``w`` is the log brightness, smoothed against sensor noise.
+    """
+    import cv2
+
+    if mask.sum() < 20:
+        return float("nan"), 0
+    level = float(np.median(w[mask]))
+    face = (mask & (w >= level)).astype(np.uint8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(face, connectivity=4)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    areas = areas[areas >= 3]
+    if areas.size == 0:
+        return float("nan"), 0
+    return float(np.median(areas)), int(areas.size)
+
+
+def _window_brightness(rgb, sub: TubeGeometry, coef) -> NDArray[np.float32]:
+    """Illumination-corrected log brightness of a tube window, smoothed (sigma 1 px)."""
+    import cv2
+
+    from .segment import _design
+
+    n_rows, n_cols = sub.shape
+    ii, jj = np.meshgrid(np.arange(n_rows) + 0.5, np.arange(n_cols) + 0.5, indexing="ij")
+    xy = sub.tube_to_image(np.stack([ii.ravel(), jj.ravel()], axis=1))
+    col = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, rgb.shape[1] - 1)
+    row = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, rgb.shape[0] - 1)
+    w = features(rgb[row, col])[:, 2]
+    pq = np.stack([jj.ravel() / n_cols - 0.5, ii.ravel() / n_rows - 0.5], axis=1)
+    w = (w - _design(pq) @ coef).reshape(n_rows, n_cols).astype(np.float32)
+    return cv2.GaussianBlur(w, (0, 0), 1.0)
+
+
+def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
+    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+    faces = {1: [], 2: []}
+    for prep in prepared:
+        tube = prep.tube
+        width = min(tube.length_px, max(64, int(120_000 / max(tube.height_px, 1))))
+        starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
+        for start in np.unique(starts):
+            sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
+                               angle_deg=tube.angle_deg, length_px=width,
+                               height_px=tube.height_px)
+            coef = _sub_field(prep.sample.coef, tube, start, width)
+            _, _, lab = classify_tube_frame(prep.rgb, sub, model, coef, labels=True)
+            w = _window_brightness(prep.rgb, sub, coef)
+            for k in (1, 2):
+                area, count = _lit_face_area(lab == k, w)
+                if count >= 5:
+                    faces[k].append((area, count))
+    typical = {}
+    for k in (1, 2):
+        if faces[k]:
+            a = np.array([v for v, _ in faces[k]])
+            n = np.array([m for _, m in faces[k]], dtype=float)
+            typical[k] = float(np.sum(a * n) / n.sum())
+    if 1 in typical and 2 in typical and typical[1] > typical[2]:
+        return model.swapped()
+    return model
+
+
+def _sub_field(coef, tube: TubeGeometry, start: int, width: int) -> NDArray:
+    """Illumination coefficients re-expressed for a tube window [start, start + width)."""
+    from .segment import _poly_terms
+
+    # p_full = (start + j + .5) / L - .5 = a * p_sub + b with p_sub = (j + .5) / width - .5
+    big_l = tube.length_px
+    a = width / big_l
+    b = (start + width / 2.0) / big_l - 0.5
+    terms = _poly_terms()
+    out = np.zeros(len(terms))
+    index = {t: n for n, t in enumerate(terms)}
+    for (d, e), c in zip(terms, coef):
+        # expand (a p + b)^d q^e
+        for k in range(d + 1):
+            out[index[(k, e)]] += c * math.comb(d, k) * a ** k * b ** (d - k)
+    return out
+
+
+# --------------------------------------------------------------------------- public
+def _resolve_grid(grid, cell_px, tube: TubeGeometry) -> tuple[int, int]:
+    if cell_px is not None:
+        if np.isscalar(cell_px):
+            cell_px = (cell_px, cell_px)
+        ch, cw = (float(v) for v in cell_px)
+        if not (ch > 0 and cw > 0):
+            raise RockrotateError(f"cell_px must be > 0, got {cell_px!r}")
+        grid = (max(1, int(round(tube.height_px / ch))), max(1, int(round(tube.length_px / cw))))
+    try:
+        rows, cols = (int(v) for v in grid)
+    except (TypeError, ValueError):
+        raise RockrotateError(f"grid must be (rows, cols), got {grid!r}") from None
+    if rows < 1 or cols < 1:
+        raise RockrotateError(f"grid must have rows, cols >= 1, got {grid!r}")
+    if rows > tube.height_px or cols > tube.length_px:
+        raise RockrotateError(f"grid {rows}x{cols} is larger than the tube region "
+                              f"({tube.height_px}x{tube.length_px} px)")
+    return rows, cols
+
+
+def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
+                  calibration: ColourModel | str | os.PathLike | None = None, scale: float = 1.0,
+                  cell_px=None, min_bead_fraction: float = MIN_BEAD_FRACTION,
+                  min_bead_pixels: float = 1, return_labels: bool = False,
+                  seed: int = 0) -> ImageMeasurement:
+    """Intensity of segregation of one tube photograph.
+
+    Parameters
+    ----------
+    image : ndarray of shape (H, W), (H, W, 3) or (H, W, 4), or path
+        The photograph (any dtype, skimage ``img_as_float32`` conventions; not modified),
+        or a JPEG/PNG/TIFF/RAW file (``io.images.read_image``).
+    grid : (rows, cols)
+        Cells across the flow height and along the tube length.
+    roi : (x0, y0, x1, y1), optional
+        Tube interior as an axis-aligned box in the stored image (after EXIF orientation;
+        x1, y1 exclusive) [px]; detected automatically when None.
+    colors : (str, str) or str, optional
+        Nominal ``#RRGGBB`` colours of A (small beads) and B, to pin which colour is which.
+    calibration : ColourModel or path, optional
+        A saved colour model (``segment.calibrate``) used instead of fitting one to this image.
+    scale : float
+        Analyse the image resized by this factor, in (0, 1] (0.5: half resolution).
+    cell_px : float or (float, float), optional
+        Cell size (height, length) [px of the analysed image] instead of ``grid``.
+    min_bead_fraction, min_bead_pixels : float
+        Useful-cell rule (``mixing.useful_cells``).
+    return_labels : bool
+        Keep the tube-frame label image in the result.
+    seed : int
+        Seed of the colour-model fit.
+
+    Returns
+    -------
+    ImageMeasurement
+
+    Raises
+    ------
+    RockrotateError
+        Unreadable image, no tube, grid larger than the region, no bead pixels, or fewer than
+        2 useful cells.
+    """
+    prep = _prepare(image, roi=roi, scale=scale)
+    rows, cols = _resolve_grid(grid, cell_px, prep.tube)
+    if calibration is not None:
+        model = calibration if isinstance(calibration, ColourModel) else ColourModel.load(
+            calibration)
+        coef = fit_field(model, prep.sample)
+    else:
+        model = fit_samples([prep.sample], colors=colors, seed=seed)
+        if colors is None:
+            model = _size_ab(model, [prep])
+        coef = prep.sample.coef
+    count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
+                                                   grid=(rows, cols), labels=return_labels)
+    if count_a.sum() + count_b.sum() == 0:
+        raise RockrotateError(f"{prep.name}: no bead pixels found in the tube region")
+    rule = dict(min_bead_fraction=min_bead_fraction, min_bead_pixels=min_bead_pixels)
+    useful = useful_cells(count_a, count_b, **rule)
+    try:
+        i_s = intensity_of_segregation(count_a, count_b, **rule)
+        lacey = lacey_index(count_a, count_b, **rule)
+    except RockrotateError as error:
+        raise RockrotateError(f"{prep.name}: {error}") from None
+    return ImageMeasurement(
+        intensity_of_segregation=i_s, fraction_a=fraction_a(count_a, count_b), lacey=lacey,
+        cells_used=int(useful.sum()), concentrations=concentrations(count_a, count_b, useful),
+        useful=useful, count_a=count_a, count_b=count_b, grid=(rows, cols), tube=prep.tube,
+        scale=float(scale), model=model, labels=labels, path=prep.path)

@@ -1,0 +1,669 @@
+"""Two bead colours and "neither": a colour model fitted to the photograph, no colours needed.
+
+Feature space
+-------------
+Pixel values are taken as sRGB-encoded, converted to linear light ``c`` and logged:
+``l = log(c + EPS)``. Then ``w = mean(l)`` is the log brightness and
+``u = ((l_r - l_g) / sqrt 2, (l_r + l_g - 2 l_b) / sqrt 6)`` the log chromaticity. Shading of a
+sphere and the illumination scale all channels alike, so in this space they shift ``w`` only and
+leave ``u`` alone; a white-balance cast shifts ``u`` by a constant.
+
+Model
+-----
+A Gaussian mixture of ``K`` components in ``(u1, u2, w - f(p, q))``, where ``f`` is a smooth
+illumination field (a cubic polynomial over the tube frame, ``p`` along, ``q`` across, both in
+[-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
+correction). Components whose distributions overlap (Bhattacharyya coefficient >=
+``MERGE_OVERLAP``) are one colour: a bead's lit face, its shaded rim and its highlight form one
+continuous cloud, while the shadowed beads of the layer behind and the voids sit apart, darker by
+a gap. The two heaviest colour groups are the bead colours A and B; every other group, any
+clipped pixel and any colour far from every component (squared Mahalanobis distance >
+``MAX_MAHALANOBIS``) is "neither". Without given colours A is the group whose blobs are smaller
+(median of the distance-transform maxima of its mask); with ``colors`` the groups are matched to
+the nominal colours after fitting one gain per channel (which absorbs a white-balance cast).
+
+Full-resolution pixels are classified through a look-up table over quantised
+``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
+(:mod:`rockrotate.kernels`).
+"""
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import RockrotateError
+
+__all__ = ["ColourModel", "calibrate", "log_table", "features", "lookup_table", "parse_colors",
+           "EPS", "MAX_MAHALANOBIS"]
+
+EPS = 1e-3                 # linear-light offset before the log [-] (~3/255 in sRGB)
+N_COMPONENTS = 6           # mixture components [-]
+CORE_VALLEY = 0.8          # density ratio above which two components are one cloud [-]
+CHROMA_DISTINCT = 3.0      # chromaticity distance of two different hues [Mahalanobis]
+VALLEY_DEPTH = 0.2         # relative depth of the lit/shadow valley in a hue's brightness [-]
+SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
+MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
+U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
+W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
+POLY_DEGREE = 3            # illumination field: total degree in (p, q)
+_MODEL_VERSION = 1
+
+
+# --------------------------------------------------------------------------- features
+def _srgb_to_linear(v):
+    v = np.asarray(v, dtype=np.float64)
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+
+
+@functools.lru_cache(maxsize=4)
+def log_table(bits: int) -> NDArray[np.float64]:
+    """``log(linear(v) + EPS)`` for every raw value ``v`` of a ``bits``-bit channel (8 or 16)."""
+    n = 1 << int(bits)
+    table = np.log(_srgb_to_linear(np.arange(n) / (n - 1)) + EPS)
+    table.setflags(write=False)
+    return table
+
+
+def _bits(dtype) -> int:
+    if dtype == np.uint8:
+        return 8
+    if dtype == np.uint16:
+        return 16
+    raise RockrotateError(f"pixel values must be uint8 or uint16 here, got {dtype}")
+
+
+def features(pixels: NDArray) -> NDArray[np.float64]:
+    """Features ``(u1, u2, w)`` of raw RGB pixels (..., 3) uint8/uint16 -> (..., 3) float64."""
+    table = log_table(_bits(pixels.dtype))
+    lr, lg, lb = table[pixels[..., 0]], table[pixels[..., 1]], table[pixels[..., 2]]
+    return np.stack([(lr - lg) * (1 / math.sqrt(2)), (lr + lg - 2 * lb) * (1 / math.sqrt(6)),
+                     (lr + lg + lb) / 3.0], axis=-1)
+
+
+def _poly_terms() -> list[tuple[int, int]]:
+    return [(d, e) for d in range(POLY_DEGREE + 1) for e in range(POLY_DEGREE + 1)
+            if d + e <= POLY_DEGREE]
+
+
+def _design(pq: NDArray) -> NDArray:
+    return np.stack([pq[:, 0] ** d * pq[:, 1] ** e for d, e in _poly_terms()], axis=1)
+
+
+def poly_matrix(coef: NDArray) -> NDArray[np.float64]:
+    """Coefficients of :func:`_poly_terms` as the (4, 4) array ``coef[d, e]`` of the kernel."""
+    out = np.zeros((4, 4))
+    for (d, e), c in zip(_poly_terms(), coef):
+        out[d, e] = c
+    return out
+
+
+# --------------------------------------------------------------------------- the model
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ColourModel:
+    """A fitted colour model: mixture components in ``(u1, u2, w)`` and their labels.
+
+    Attributes
+    ----------
+    means : tuple of K (u1, u2, w)
+        Component means (log chromaticity, illumination-corrected log brightness).
+    covariances : tuple of K 3x3 tuples
+        Component covariances.
+    weights : tuple of K float
+        Mixture weights (sum 1).
+    classes : tuple of K int
+        Label of each component: 0 neither, 1 colour A (small beads), 2 colour B.
+    colour_a, colour_b : str
+        Typical lit colour of A and B as ``#RRGGBB`` (for overlays and reports).
+    pinned : bool
+        True when the classes were matched to user-given nominal colours.
+    shade_floor : (float, float) or None
+        For two distinct hues: the log brightness below which a pixel of A's (B's) hue is
+        neither (a shadowed bead behind, a void). None: hues too alike, each pixel takes the
+        most probable class.
+    """
+
+    means: tuple
+    covariances: tuple
+    weights: tuple
+    classes: tuple
+    colour_a: str = "#ff0000"
+    colour_b: str = "#0000ff"
+    pinned: bool = False
+    shade_floor: tuple | None = None
+    _arrays: dict = field(default=None, init=False, repr=False, compare=False, hash=False)
+
+    def __post_init__(self):
+        k = len(self.means)
+        if not (k >= 2 and len(self.covariances) == k and len(self.weights) == k
+                and len(self.classes) == k):
+            raise RockrotateError("colour model: means, covariances, weights and classes must "
+                                  "have one entry per component (at least 2)")
+        if not ({1, 2} <= set(int(c) for c in self.classes) <= {0, 1, 2}):
+            raise RockrotateError(f"colour model: classes must include 1 and 2 and lie in "
+                                  f"{{0, 1, 2}}, got {self.classes}")
+        means = np.asarray(self.means, dtype=np.float64)
+        covs = np.asarray(self.covariances, dtype=np.float64)
+        weights = np.asarray(self.weights, dtype=np.float64)
+        if means.shape != (k, 3) or covs.shape != (k, 3, 3) or not np.all(np.isfinite(means)):
+            raise RockrotateError("colour model: means must be (K, 3) and covariances (K, 3, 3)")
+        try:
+            np.linalg.cholesky(covs)
+        except np.linalg.LinAlgError:
+            raise RockrotateError("colour model: a covariance is not positive definite") from None
+        if not (np.all(weights > 0) and abs(weights.sum() - 1.0) < 1e-6):
+            raise RockrotateError("colour model: weights must be > 0 and sum to 1")
+        object.__setattr__(self, "_arrays", dict(
+            means=means, covs=covs, weights=weights,
+            classes=np.asarray(self.classes, dtype=np.int64)))
+
+    # arrays --------------------------------------------------------------
+    @property
+    def arrays(self) -> dict:
+        """``means`` (K, 3), ``covs`` (K, 3, 3), ``weights`` (K,), ``classes`` (K,) arrays."""
+        return self._arrays
+
+    @classmethod
+    def from_arrays(cls, means, covs, weights, classes, **kwargs) -> "ColourModel":
+        """Build from arrays (rounded to 12 significant digits so JSON round-trips exactly)."""
+        def tup(a):
+            a = np.asarray(a, dtype=np.float64)
+            return tuple(tup(x) for x in a) if a.ndim > 1 else tuple(float(f"{x:.12g}") for x in a)
+        weights = np.asarray(weights, dtype=np.float64)
+        return cls(means=tup(means), covariances=tup(covs), weights=tup(weights / weights.sum()),
+                   classes=tuple(int(c) for c in classes), **kwargs)
+
+    # persistence ---------------------------------------------------------
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (with a format version)."""
+        return dict(format="rockrotate.ColourModel", version=_MODEL_VERSION,
+                    means=[list(m) for m in self.means],
+                    covariances=[[list(r) for r in c] for c in self.covariances],
+                    weights=list(self.weights), classes=list(self.classes),
+                    colour_a=self.colour_a, colour_b=self.colour_b, pinned=bool(self.pinned),
+                    shade_floor=None if self.shade_floor is None else list(self.shade_floor))
+
+    @classmethod
+    def from_dict(cls, data: dict, *, source: str = "colour model") -> "ColourModel":
+        """Inverse of :meth:`to_dict`; RockrotateError naming ``source`` if malformed."""
+        try:
+            if data.get("format") != "rockrotate.ColourModel":
+                raise KeyError("format")
+            return cls(means=tuple(tuple(float(x) for x in m) for m in data["means"]),
+                       covariances=tuple(tuple(tuple(float(x) for x in r) for r in c)
+                                         for c in data["covariances"]),
+                       weights=tuple(float(x) for x in data["weights"]),
+                       classes=tuple(int(c) for c in data["classes"]),
+                       colour_a=str(data.get("colour_a", "#ff0000")),
+                       colour_b=str(data.get("colour_b", "#0000ff")),
+                       pinned=bool(data.get("pinned", False)),
+                       shade_floor=None if data.get("shade_floor") is None else tuple(
+                           float(v) for v in data["shade_floor"]))
+        except RockrotateError as error:
+            raise RockrotateError(f"{source}: {error}") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
+            raise RockrotateError(f"{source}: not a rockrotate colour model ({error})") from None
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the model as JSON, atomically."""
+        from .io.write import write_json
+
+        return write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "ColourModel":
+        """Read a model written by :meth:`save`."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise RockrotateError(f"{path}: no such calibration file") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise RockrotateError(f"{path}: not a JSON colour model ({error})") from None
+        if not isinstance(data, dict):
+            raise RockrotateError(f"{path}: not a rockrotate colour model")
+        return cls.from_dict(data, source=str(path))
+
+    def swapped(self) -> "ColourModel":
+        """The same model with colours A and B exchanged."""
+        swap = {0: 0, 1: 2, 2: 1}
+        return ColourModel(means=self.means, covariances=self.covariances, weights=self.weights,
+                           classes=tuple(swap[int(c)] for c in self.classes),
+                           colour_a=self.colour_b, colour_b=self.colour_a, pinned=self.pinned,
+                           shade_floor=None if self.shade_floor is None else self.shade_floor[::-1])
+
+
+def lookup_table(model: ColourModel) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
+    """Label per quantised ``(u1, u2, w - f)`` bin, and the bin axes ``(u_lo, u_scale, w_lo,
+    w_scale)`` (cached per model)."""
+    return _lookup_table_cached(model)
+
+
+@functools.lru_cache(maxsize=8)
+def _lookup_table_cached(model):
+    from .kernels import build_lut
+
+    arr = model.arrays
+    prec = np.linalg.inv(arr["covs"])
+    _, logdet = np.linalg.slogdet(2 * np.pi * arr["covs"])
+    log_norms = np.log(arr["weights"]) - 0.5 * logdet
+    axes = np.array([U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO)])
+    lut = np.zeros((N_U, N_U, N_W), dtype=np.uint8)
+    floor = (np.array([0.0, *model.shade_floor]) if model.shade_floor is not None
+             else np.array([np.inf, 0.0, 0.0]))
+    cov_u = np.ascontiguousarray(arr["covs"][:, :2, :2])
+    _, logdet_u = np.linalg.slogdet(2 * np.pi * cov_u)
+    build_lut(arr["means"], np.ascontiguousarray(prec), log_norms,
+              np.ascontiguousarray(np.linalg.inv(cov_u)), np.log(arr["weights"]) - 0.5 * logdet_u,
+              arr["classes"], axes, N_U, N_W, floor, lut)
+    lut.setflags(write=False)
+    return lut, axes
+
+
+# --------------------------------------------------------------------------- mixture fitting
+def _log_resp(x, means, covs, weights):
+    """Log responsibilities (N, K) and per-sample log-likelihood (N,)."""
+    n, k = x.shape[0], means.shape[0]
+    dim = x.shape[1]
+    prec = np.linalg.inv(covs)
+    _, logdet = np.linalg.slogdet(covs)
+    logp = np.empty((n, k))
+    for j in range(k):
+        d = x - means[j]
+        logp[:, j] = (math.log(weights[j]) - 0.5 * logdet[j]
+                      - 0.5 * np.einsum("ni,ij,nj->n", d, prec[j], d)
+                      - 0.5 * dim * math.log(2 * math.pi))
+    top = logp.max(axis=1, keepdims=True)
+    ll = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
+    return logp - ll[:, None], ll
+
+
+_REG = np.diag([2e-3, 2e-3, 2e-3])   # covariance floor [log units^2]: quantisation, noise
+
+
+def _em(x, counts, means, covs, weights, n_iter, tol=1e-6):
+    """Weighted EM on points ``x`` (N, 3) with multiplicities ``counts`` (N,)."""
+    prev = -np.inf
+    total_count = counts.sum()
+    for _ in range(n_iter):
+        log_r, ll = _log_resp(x, means, covs, weights)
+        r = np.exp(log_r) * counts[:, None]
+        nk = r.sum(axis=0) + 1e-9
+        weights = nk / nk.sum()
+        means = (r.T @ x) / nk[:, None]
+        for j in range(means.shape[0]):
+            d = x - means[j]
+            covs[j] = (r[:, j, None] * d).T @ d / nk[j] + _REG
+        # drop-out guard: a starved component is re-seeded at the worst-explained point
+        for j in np.flatnonzero(weights < 1e-4):
+            means[j] = x[int(np.argmin(ll))]
+            covs[j] = np.diag([0.05, 0.05, 0.05])
+            weights[j] = 1e-3
+        weights = weights / weights.sum()
+        total = float((ll * counts).sum() / total_count)
+        if abs(total - prev) < tol:
+            break
+        prev = total
+    return means, covs, weights
+
+
+def _kmeans_pp(x, counts, k, rng):
+    p = counts / counts.sum()
+    centres = [x[rng.choice(x.shape[0], p=p)]]
+    d2 = ((x - centres[0]) ** 2).sum(axis=1)
+    for _ in range(1, k):
+        prob = d2 * counts
+        prob = prob / prob.sum() if prob.sum() > 0 else p
+        centres.append(x[rng.choice(x.shape[0], p=prob)])
+        d2 = np.minimum(d2, ((x - centres[-1]) ** 2).sum(axis=1))
+    centres = np.array(centres)
+    for _ in range(10):  # a few weighted Lloyd steps
+        lab = np.argmin(((x[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+        for j in range(k):
+            m = lab == j
+            if np.any(m):
+                centres[j] = (x[m] * counts[m, None]).sum(axis=0) / counts[m].sum()
+    lab = np.argmin(((x[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+    covs, weights = [], []
+    for j in range(k):
+        m = lab == j
+        if counts[m].sum() > 3:
+            d = x[m] - centres[j]
+            covs.append((d * counts[m, None]).T @ d / counts[m].sum() + _REG)
+        else:
+            covs.append(np.eye(3) * 0.05)
+        weights.append(max(counts[m].sum(), 1e-3))
+    weights = np.array(weights)
+    return centres, np.array(covs), weights / weights.sum()
+
+
+def _binned(x):
+    """Collapse points onto the look-up-table grid: bin means (B, 3) and counts (B,)."""
+    u_scale, w_scale = N_U / (U_HI - U_LO), N_W / (W_HI - W_LO)
+    i1 = np.clip(((x[:, 0] - U_LO) * u_scale).astype(np.int64), 0, N_U - 1)
+    i2 = np.clip(((x[:, 1] - U_LO) * u_scale).astype(np.int64), 0, N_U - 1)
+    i3 = np.clip(((x[:, 2] - W_LO) * w_scale).astype(np.int64), 0, N_W - 1)
+    key = (i1 * N_U + i2) * N_W + i3
+    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    sums = np.stack([np.bincount(inverse, weights=x[:, d], minlength=uniq.size)
+                     for d in range(3)], axis=1)
+    return sums / counts[:, None], counts.astype(np.float64)
+
+
+def _fit_field(x, pq_design, log_r, means, covs, fixed_constant):
+    """Weighted least squares for the illumination field given responsibilities."""
+    r = np.exp(log_r)
+    inv_var = 1.0 / covs[:, 2, 2]
+    weight = r @ inv_var
+    target = x[:, 2] - (r @ (means[:, 2] * inv_var)) / weight
+    design = pq_design if not fixed_constant else pq_design[:, 1:]
+    sw = np.sqrt(weight)[:, None]
+    coef, *_ = np.linalg.lstsq(design * sw, target * sw[:, 0], rcond=None)
+    if fixed_constant:
+        coef = np.r_[0.0, coef]
+    return coef
+
+
+@dataclass
+class _Sample:
+    """Pixels drawn from one image's tube region, for fitting."""
+
+    feat: NDArray       # (N, 3) u1, u2, w (no illumination correction)
+    design: NDArray     # (N, T) polynomial design over tube-frame (p, q)
+    coef: NDArray       # (T,) current illumination field
+
+
+def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COMPONENTS,
+                 rounds: int = 3):
+    """EM with illumination fields: mixture on binned corrected features, field on samples."""
+    rng = np.random.default_rng(seed)
+
+    def corrected(s):
+        return s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
+
+    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+    means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
+    for round_ in range(rounds):
+        means, covs, weights = _em(x, counts, means, covs, weights,
+                                   n_iter=80 if round_ == 0 else 30)
+        for s in samples:
+            log_r, _ = _log_resp(corrected(s), means, covs, weights)
+            # the first image's field has no constant (the mixture's w is relative to it)
+            s.coef = _fit_field(s.feat, s.design, log_r, means, covs,
+                                fixed_constant=(s is samples[0]))
+        x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=40)
+    return means, covs, weights
+
+
+def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
+    """Illumination field (with its constant: exposure) of one image under a fixed model."""
+    arr = model.arrays
+    coef = np.zeros(sample.design.shape[1])
+    for _ in range(rounds):
+        xs = sample.feat - np.c_[np.zeros((len(sample.feat), 2)), sample.design @ coef]
+        log_r, _ = _log_resp(xs, arr["means"], arr["covs"], arr["weights"])
+        coef = _fit_field(sample.feat, sample.design, log_r, arr["means"], arr["covs"],
+                          fixed_constant=False)
+    return coef
+
+
+# --------------------------------------------------------------------------- labelling
+def _bhattacharyya(m1, c1, m2, c2) -> float:
+    c = 0.5 * (c1 + c2)
+    d = m1 - m2
+    term = 0.125 * d @ np.linalg.solve(c, d)
+    _, ld = np.linalg.slogdet(c)
+    _, l1 = np.linalg.slogdet(c1)
+    _, l2 = np.linalg.slogdet(c2)
+    return float(math.exp(-(term + 0.5 * (ld - 0.5 * (l1 + l2)))))
+
+
+def _groups(means, covs) -> list[list[int]]:
+    k = means.shape[0]
+    parent = list(range(k))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(k):
+        for j in range(i + 1, k):
+            if _bhattacharyya(means[i], covs[i], means[j], covs[j]) >= MERGE_OVERLAP:
+                parent[find(i)] = find(j)
+    out: dict[int, list[int]] = {}
+    for i in range(k):
+        out.setdefault(find(i), []).append(i)
+    return list(out.values())
+
+
+def _lit_colour(means, weights, members) -> NDArray:
+    """Typical sRGB colour (3,) in [0, 1] of a group: its brightest-heavy component mean."""
+    m = means[members]
+    w = weights[members]
+    j = members[int(np.argmax(w * np.exp(m[:, 2])))]
+    u1, u2, lw = means[j]
+    l_r = lw + u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_g = lw - u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_b = lw - 2 * u2 / math.sqrt(6)
+    lin = np.clip(np.exp([l_r, l_g, l_b]) - EPS, 0, 1)
+    return np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055)
+
+
+def _hex(rgb) -> str:
+    v = np.clip(np.round(np.asarray(rgb) * 255), 0, 255).astype(int)
+    return "#{:02x}{:02x}{:02x}".format(*v)
+
+
+def parse_colors(colors) -> tuple[NDArray, NDArray] | None:
+    """``("#RRGGBB", "#RRGGBB")`` or ``"#RRGGBB,#RRGGBB"`` -> two sRGB (3,) arrays in [0, 1]."""
+    if colors is None:
+        return None
+    if isinstance(colors, str):
+        colors = [c for c in colors.split(",")]
+    colors = [str(c).strip() for c in colors]
+    out = []
+    if len(colors) != 2:
+        raise RockrotateError(f"colors must be two '#RRGGBB' values (A first), got {colors!r}")
+    for c in colors:
+        s = c[1:] if c.startswith("#") else c
+        if len(s) != 6:
+            raise RockrotateError(f"colors: {c!r} is not '#RRGGBB'")
+        try:
+            out.append(np.array([int(s[i:i + 2], 16) for i in (0, 2, 4)]) / 255.0)
+        except ValueError:
+            raise RockrotateError(f"colors: {c!r} is not '#RRGGBB'") from None
+    return out[0], out[1]
+
+
+def _match_pinned(lit_1, lit_2, nominal_a, nominal_b) -> bool:
+    """True if group 1 is A: the pairing whose per-channel gains explain the colours best."""
+    def cost(obs_a, obs_b):
+        la = np.log(_srgb_to_linear(obs_a) + EPS) - np.log(_srgb_to_linear(nominal_a) + EPS)
+        lb = np.log(_srgb_to_linear(obs_b) + EPS) - np.log(_srgb_to_linear(nominal_b) + EPS)
+        gain = 0.5 * (la + lb)       # one gain per channel: white balance and exposure
+        return float(((la - gain) ** 2 + (lb - gain) ** 2).sum())
+    return cost(lit_1, lit_2) <= cost(lit_2, lit_1)
+
+
+def _valley_ratio(i, j, means, covs, weights, n=25) -> float:
+    """Lowest mixture density on the segment between two means over the lower end density."""
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    x = means[i] * (1 - t) + means[j] * t
+    _, ll = _log_resp(x, means, covs, weights)
+    d = np.exp(ll - ll.max())
+    return float(d.min() / max(min(d[0], d[-1]), 1e-300))
+
+
+def _cores(means, covs, weights) -> list[list[int]]:
+    """Colour clouds: components joined when the mixture has no valley between them."""
+    k = means.shape[0]
+    parent = list(range(k))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(k):
+        for j in range(i + 1, k):
+            if _valley_ratio(i, j, means, covs, weights) >= CORE_VALLEY:
+                parent[find(i)] = find(j)
+    out: dict[int, list[int]] = {}
+    for i in range(k):
+        out.setdefault(find(i), []).append(i)
+    return sorted(out.values(), key=lambda g: -weights[g].sum())
+
+
+def _chroma_distance(m1, c1, m2, c2) -> float:
+    d = m1[:2] - m2[:2]
+    return float(math.sqrt(d @ np.linalg.solve(c1[:2, :2] + c2[:2, :2], d)))
+
+
+def _label_components(means, covs, weights, colors, x=None):
+    """Classes of the components: the two heaviest clouds are the bead colours' cores.
+
+    Every other component joins a core only when it is that colour's own shading or
+    highlight: its chromaticity is the core's (and nearer to it than to the other core) and
+    its brightness within ``SHADE_RANGE`` of the core's, or brighter than both cores
+    (a highlight). Darker ones (shadowed beads behind, voids) and ones between two bead
+    colours of the same chromaticity (e.g. a grey between black and white beads) are neither.
+    """
+    groups = _cores(means, covs, weights)
+    if len(groups) < 2:
+        raise RockrotateError("found only one colour cloud in the tube: cannot tell two bead "
+                              "colours apart")
+    cores = groups[:2]
+    core_stats = []
+    for g in cores:
+        w = weights[g] / weights[g].sum()
+        m = (w[:, None] * means[g]).sum(axis=0)
+        c = sum(wi * (covs[k] + np.outer(means[k] - m, means[k] - m)) for wi, k in zip(w, g))
+        core_stats.append((m, c))
+    (m1, c1), (m2, c2) = core_stats
+    distinct = _chroma_distance(m1, c1, m2, c2) >= CHROMA_DISTINCT
+    classes = np.zeros(means.shape[0], dtype=np.int64)
+    classes[cores[0]] = 1
+    classes[cores[1]] = 2
+    brightest = max(m1[2], m2[2])
+    for k in range(means.shape[0]):
+        if k in cores[0] or k in cores[1]:
+            continue
+        d = [_chroma_distance(means[k], covs[k], m, c) for m, c in core_stats]
+        if distinct:
+            near = int(np.argmin(d))
+        else:
+            near = int(np.argmin([abs(means[k][2] - m[2]) for m, _ in core_stats]))
+        m_near = core_stats[near][0]
+        same_hue = d[near] <= CHROMA_DISTINCT
+        if same_hue and abs(means[k][2] - m_near[2]) <= SHADE_RANGE:
+            classes[k] = near + 1
+        elif same_hue and means[k][2] > brightest and m_near[2] == brightest or (
+                distinct and same_hue and means[k][2] > brightest):
+            classes[k] = near + 1
+    lit1 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 1])
+    lit2 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 2])
+    floors = None
+    if distinct:
+        floors = _shade_floors(x, means, covs, weights, classes,
+                               [core_stats[0][0], core_stats[1][0]])
+    if colors is not None and not _match_pinned(lit1, lit2, *colors):
+        classes = np.where(classes == 0, 0, 3 - classes)
+        lit1, lit2 = lit2, lit1
+        floors = None if floors is None else floors[::-1]
+    return classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors))
+
+
+def _shade_floors(x, means, covs, weights, classes, core_means) -> list[float]:
+    """Per bead hue, the log brightness of the valley between its lit beads and the shadow.
+
+    The samples of each hue (A or B by the mixture's posterior mass) give a histogram of
+    ``w``; the floor is its lowest point between the core and 3 log units below it
+    (Gaussian-smoothed, 0.08 wide), or the bottom of that range when it only decreases.
+    """
+    bead = classes > 0
+    log_r, _ = _log_resp(x[:, :2], means[bead][:, :2], covs[bead][:, :2, :2],
+                         weights[bead] / weights[bead].sum())
+    r = np.exp(log_r)
+    cls = classes[bead]
+    side = np.where(r[:, cls == 1].sum(axis=1) >= r[:, cls == 2].sum(axis=1), 1, 2)
+    floors = []
+    for label, core in zip((1, 2), core_means):
+        w = x[side == label, 2]
+        lo, hi = core[2] - 3.0, core[2] - 0.2
+        edges = np.arange(lo - 0.5, core[2] + 0.02, 0.02)
+        hist, _ = np.histogram(w, bins=edges)
+        kernel = np.exp(-0.5 * (np.arange(-12, 13) * 0.02 / 0.08) ** 2)
+        smooth = np.convolve(hist.astype(float), kernel / kernel.sum(), mode="same")
+        centres = 0.5 * (edges[1:] + edges[:-1])
+        top_zone = np.flatnonzero(centres >= core[2] - 0.5)
+        zone = np.flatnonzero((centres >= lo) & (centres <= core[2] - 0.3))
+        if w.size == 0 or zone.size < 3 or top_zone.size == 0:
+            floors.append(float(lo))
+            continue
+        top = top_zone[int(np.argmax(smooth[top_zone]))]
+        # deepest valley: lowest point relative to the lower of the peaks either side
+        left = np.maximum.accumulate(smooth[zone])
+        right = np.array([smooth[k:top + 1].max() for k in zone])
+        depth = np.minimum(left, right) - smooth[zone]
+        j = int(np.argmax(depth))
+        if depth[j] > VALLEY_DEPTH * min(left[j], right[j]):
+            floors.append(float(centres[zone[j]]))
+        else:
+            floors.append(float(lo))
+    return floors
+
+
+# --------------------------------------------------------------------------- public
+def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> ColourModel:
+    """Fit a model to tube-region samples of one or more images (A/B not yet by size)."""
+    nominal = parse_colors(colors)
+    means, covs, weights = _fit_mixture(samples, seed=seed)
+    x = np.concatenate([s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
+                        for s in samples])
+    classes, hex_a, hex_b, floors = _label_components(means, covs, weights, nominal, x)
+    return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
+                                   colour_b=hex_b, pinned=nominal is not None,
+                                   shade_floor=floors)
+
+
+def calibrate(images: Sequence, *, colors=None, roi=None, seed: int = 0) -> ColourModel:
+    """Fit one colour model to one or several photographs (e.g. a whole time series).
+
+    Parameters
+    ----------
+    images : sequence of ndarray (H, W, 3) or paths
+        Photographs of the same experiment (a single image or path is accepted too).
+    colors : (str, str) or str, optional
+        Nominal ``#RRGGBB`` colours of A (small beads) and B; they decide which colour is
+        which. Without them A is the colour of the smaller beads.
+    roi : (x0, y0, x1, y1), optional
+        Tube interior box (the same for every image); detected per image when None.
+    seed : int
+        Seed of the mixture initialisation.
+
+    Returns
+    -------
+    ColourModel
+    """
+    from .measure import _prepare, _size_ab
+
+    if isinstance(images, (str, os.PathLike, np.ndarray)):
+        images = [images]
+    if len(images) == 0:
+        raise RockrotateError("calibrate needs at least one image")
+    prepared = [_prepare(img, roi=roi, scale=1.0) for img in images]
+    model = fit_samples([p.sample for p in prepared], colors=colors, seed=seed)
+    if colors is None:
+        model = _size_ab(model, prepared)
+    return model

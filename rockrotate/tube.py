@@ -1,0 +1,344 @@
+"""The bead-filled tube region of a photograph and the map from image pixels to the tube frame.
+
+Tube frame: rows across the flow height (row 0 at the top of the untilted tube), columns along
+the length; one tube-frame pixel is one image pixel (a rotation, no scaling). The tube axis
+makes ``angle_deg`` with the image x axis, counter-clockwise as seen (right end up > 0), so a
+tube-frame offset (x along, y across) [px] is the image offset
+``x * (cos t, -sin t) + y * (sin t, cos t)`` in image (x, y), y down.
+
+Detection (:func:`find_tube`) works in two steps. A coarse mask of textured pixels (local grey
+standard deviation: beads and voids alternate, a wall or background does not) on a strided copy
+of the image gives a rotated rectangle (``cv2.minAreaRect``). Each side is then refined at full
+resolution: along lines parallel to the side the variance of the pixel values is low outside
+(uniform wall or background) and high inside (beads), and the side lies where that variance
+crosses halfway between the two levels. Fitting a line to the crossing in several segments per
+side also refines the angle. Both steps use only the contrast between a textured interior and
+its untextured surroundings, not any colour.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import RockrotateError
+
+__all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TubeGeometry:
+    """A rectangle in the image: the tube interior and its own pixel frame.
+
+    Attributes
+    ----------
+    origin_xy : (float, float)
+        Image (x, y) of the tube-frame corner (0, 0) [px]: the top-left corner of the untilted
+        tube; image pixel (row i, col j) spans [j, j + 1) x [i, i + 1).
+    angle_deg : float
+        Axis angle, counter-clockwise as seen (right end up) > 0 [deg], in (-90, 90).
+    length_px : int
+        Tube-frame columns (along the axis) [px].
+    height_px : int
+        Tube-frame rows (across the flow height) [px].
+    """
+
+    origin_xy: tuple[float, float]
+    angle_deg: float
+    length_px: int
+    height_px: int
+
+    def __post_init__(self):
+        if not (self.length_px >= 1 and self.height_px >= 1):
+            raise RockrotateError(f"tube must be at least 1x1 px, got {self.length_px}x"
+                                  f"{self.height_px}")
+        if not (-90.0 < self.angle_deg < 90.0):
+            raise RockrotateError(f"tube angle_deg must be in (-90, 90), got {self.angle_deg!r}")
+
+    @property
+    def along_xy(self) -> NDArray[np.float64]:
+        """Unit vector of the tube axis (column direction) in image (x, y)."""
+        t = math.radians(self.angle_deg)
+        return np.array([math.cos(t), -math.sin(t)])
+
+    @property
+    def across_xy(self) -> NDArray[np.float64]:
+        """Unit vector across the tube (row direction, downwards when level) in image (x, y)."""
+        t = math.radians(self.angle_deg)
+        return np.array([math.sin(t), math.cos(t)])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Tube-frame image shape ``(height_px, length_px)``."""
+        return self.height_px, self.length_px
+
+    @property
+    def corners_xy(self) -> NDArray[np.float64]:
+        """Corners (4, 2) in image (x, y) [px]: tube-frame (0,0), (L,0), (L,H), (0,H)."""
+        o = np.asarray(self.origin_xy, dtype=np.float64)
+        a, c = self.along_xy * self.length_px, self.across_xy * self.height_px
+        return np.array([o, o + a, o + a + c, o + c])
+
+    @property
+    def is_axis_aligned(self) -> bool:
+        """True for an untilted tube on integer pixel boundaries (the tube frame is a crop)."""
+        return (self.angle_deg == 0.0 and float(self.origin_xy[0]).is_integer()
+                and float(self.origin_xy[1]).is_integer())
+
+    def tube_to_image(self, rc) -> NDArray[np.float64]:
+        """Image (x, y) of tube-frame points ``rc`` (..., 2) = (row, col) [px]."""
+        rc = np.asarray(rc, dtype=np.float64)
+        return (np.asarray(self.origin_xy) + rc[..., 1:2] * self.along_xy
+                + rc[..., 0:1] * self.across_xy)
+
+    def image_to_tube(self, xy) -> NDArray[np.float64]:
+        """Tube-frame (row, col) of image points ``xy`` (..., 2) = (x, y) [px]."""
+        d = np.asarray(xy, dtype=np.float64) - np.asarray(self.origin_xy)
+        return np.stack([d @ self.across_xy, d @ self.along_xy], axis=-1)
+
+    def scaled(self, factor: float) -> "TubeGeometry":
+        """The same rectangle in an image resized by ``factor`` (e.g. 0.5 for half size)."""
+        return TubeGeometry(origin_xy=(self.origin_xy[0] * factor, self.origin_xy[1] * factor),
+                            angle_deg=self.angle_deg,
+                            length_px=max(1, int(round(self.length_px * factor))),
+                            height_px=max(1, int(round(self.height_px * factor))))
+
+    def to_dict(self) -> dict:
+        """JSON-ready description: corners, angle and size."""
+        return dict(corners_xy=self.corners_xy.round(3).tolist(), angle_deg=float(self.angle_deg),
+                    length_px=int(self.length_px), height_px=int(self.height_px),
+                    origin_xy=[float(v) for v in self.origin_xy])
+
+
+def parse_roi(text: str) -> tuple[int, int, int, int]:
+    """Parse ``"X0,Y0,X1,Y1"`` into four ints (validity against an image: :func:`tube_from_roi`)."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise RockrotateError(f"roi must be X0,Y0,X1,Y1 (four integers), got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
+    """Tube geometry of a user box ``(x0, y0, x1, y1)`` (x1, y1 exclusive) in an image.
+
+    Raises
+    ------
+    RockrotateError
+        If the box is empty or reaches outside the image.
+    """
+    try:
+        x0, y0, x1, y1 = (int(v) for v in roi)
+    except (TypeError, ValueError):
+        raise RockrotateError(f"roi must be (x0, y0, x1, y1), got {roi!r}") from None
+    h, w = image_shape[:2]
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise RockrotateError(f"roi {x0},{y0},{x1},{y1} must satisfy 0 <= x0 < x1 <= {w} and "
+                              f"0 <= y0 < y1 <= {h} (image is {w}x{h} px)")
+    return TubeGeometry(origin_xy=(float(x0), float(y0)), angle_deg=0.0, length_px=x1 - x0,
+                        height_px=y1 - y0)
+
+
+# --------------------------------------------------------------------------- detection
+_COARSE_SIDE = 800      # strided copy's longer side [px]
+_TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
+_MIN_CONTRAST = 3.0     # textured interior over untextured surroundings, std ratio [-]
+
+
+def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
+    """Detect the bead-filled tube interior of a photograph.
+
+    Parameters
+    ----------
+    rgb : ndarray of shape (H, W, 3)
+        The photograph (any dtype; not modified).
+    name : str
+        Used in error messages (e.g. the file name).
+
+    Returns
+    -------
+    TubeGeometry
+        The longer side of the rectangle is the tube axis.
+
+    Raises
+    ------
+    RockrotateError
+        If no textured (bead-filled) region stands out from its surroundings.
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise RockrotateError(f"{name}: expected an RGB image (H, W, 3), got shape {rgb.shape}")
+    h, w = rgb.shape[:2]
+    step = max(1, int(math.ceil(max(h, w) / _COARSE_SIDE)))
+    coarse = _coarse_rectangle(rgb, step, name)
+    return _refine(rgb, coarse, search_px=4.0 * step + 8.0)
+
+
+def _grey(rgb) -> NDArray[np.float32]:
+    scale = 255.0 / 65535.0 if rgb.dtype == np.uint16 else (255.0 if rgb.dtype.kind == "f" else 1.0)
+    return (rgb.astype(np.float32).sum(axis=2) * np.float32(scale / 3.0))
+
+
+def _coarse_rectangle(rgb, step, name):
+    import cv2
+
+    small = _grey(rgb[::step, ::step])
+    k = _TEXTURE_WINDOW
+    mean = cv2.boxFilter(small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
+    mean2 = cv2.boxFilter(small * small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
+    std = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
+    top = float(np.percentile(std, 99.5))
+    if not top > 0:
+        raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
+    scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
+    thresh, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+    if n < 2:
+        raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    region = comp == best
+    inside = float(np.median(std[region]))
+    outside = float(np.median(std[~region])) if np.any(~region) else 0.0
+    if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
+        raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "
+                              f"{outside:.1f} outside, grey levels)")
+    contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_NONE)
+    contour = max(contours, key=cv2.contourArea)
+    (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.astype(np.float32))
+    # minAreaRect works on pixel indices; pixel i covers [i, i + 1) -> centre + 0.5, then
+    # the texture window grows the mask by about (k - 1) / 2 on each side.
+    grow = (k - 1) / 2.0
+    cx, cy = (cx + 0.5) * step, (cy + 0.5) * step
+    rw, rh = (rw + 1.0 - 2 * grow) * step, (rh + 1.0 - 2 * grow) * step
+    # The along axis is the longer side; express as counter-clockwise-as-seen angle.
+    theta = math.radians(angle)
+    ex = np.array([math.cos(theta), math.sin(theta)])   # direction of rw in image (x, y)
+    if rh > rw:
+        rw, rh = rh, rw
+        ex = np.array([-ex[1], ex[0]])
+    if ex[0] < 0:
+        ex = -ex
+    angle_deg = math.degrees(math.atan2(-ex[1], ex[0]))
+    return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
+
+
+def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:
+    t = math.radians(angle_deg)
+    along = np.array([math.cos(t), -math.sin(t)])
+    across = np.array([math.sin(t), math.cos(t)])
+    n_len, n_hgt = max(1, int(round(length))), max(1, int(round(height)))
+    origin = np.asarray(centre_xy) - along * length / 2.0 - across * height / 2.0
+    return TubeGeometry(origin_xy=(float(origin[0]), float(origin[1])), angle_deg=float(angle_deg),
+                        length_px=n_len, height_px=n_hgt)
+
+
+def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
+    """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets."""
+    import cv2
+
+    usable = 0.9 * length
+    n_pos = int(min(max(usable, 16), 4096))
+    s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
+    dt = 0.25
+    t = np.arange(-search_px, search_px + dt / 2, dt)
+    px = start_xy[0] + s[None, :] * direction[0] + t[:, None] * normal[0]
+    py = start_xy[1] + s[None, :] * direction[1] + t[:, None] * normal[1]
+    # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
+    map_x = (px - 0.5).astype(np.float32)
+    map_y = (py - 0.5).astype(np.float32)
+    src = rgb if rgb.dtype in (np.uint8, np.uint16, np.float32) else rgb.astype(np.float32)
+    vals = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=0).astype(np.float32)
+    if rgb.dtype == np.uint16:
+        vals *= np.float32(255.0 / 65535.0)
+    elif rgb.dtype.kind == "f":
+        vals *= np.float32(255.0)
+    seg = np.array_split(np.arange(n_pos), n_seg)
+    # standard deviation (not variance): it is linear in the blend fraction of a pixel that
+    # straddles a uniform wall and the textured interior, so halfway is the edge
+    var = np.stack([np.sqrt(vals[:, idx].var(axis=1).sum(axis=-1)) for idx in seg], axis=1)
+    centres = np.array([s[idx].mean() for idx in seg])
+    return var, t, centres
+
+
+def _crossing(profile, t, search_px):
+    """Offset where the interior's texture ends, walking outwards from deep inside.
+
+    ``profile`` is the standard deviation along lines parallel to the side [grey levels] at
+    offsets ``t`` [px] (> 0 outside). The walk starts at the most textured line inside and
+    stops at the first line as smooth as the surroundings (``floor`` plus a margin); the edge
+    is where the profile crosses halfway between the floor and the texture just inside.
+    """
+    floor = float(np.median(profile[t >= search_px / 2]))
+    threshold = floor + max(3.0, 0.5 * floor)
+    inside = np.flatnonzero(t < 0)
+    start = int(inside[np.argmax(profile[inside])])
+    if profile[start] < threshold + 3.0:
+        return None
+    k = start
+    while k + 1 < t.size and profile[k + 1] >= threshold:
+        k += 1
+    if k + 1 >= t.size:
+        return None
+    dt = float(t[1] - t[0])
+    near = profile[max(0, k - int(round(2.0 / dt))):k + 1].max()
+    mid = 0.5 * (floor + near)
+    j = k
+    while j > start and profile[j] < mid:
+        j -= 1
+    # linear interpolation between t[j] (>= mid) and t[j + 1] (< mid)
+    f = (profile[j] - mid) / max(profile[j] - profile[j + 1], 1e-12)
+    return float(t[j] + min(max(f, 0.0), 1.0) * dt)
+
+
+def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
+    """Sub-pixel sides and angle from variance profiles across each side."""
+    along, across = coarse.along_xy, coarse.across_xy
+    corners = coarse.corners_xy
+    big_l, big_h = float(coarse.length_px), float(coarse.height_px)
+    # sides: (start corner, direction along the side, outward normal, side length, segments)
+    sides = {
+        "top": (corners[0], along, -across, big_l, 8),
+        "bottom": (corners[3], along, across, big_l, 8),
+        "left": (corners[0], across, -along, big_h, 3),
+        "right": (corners[1], across, along, big_h, 3),
+    }
+    offsets, slopes = {}, []
+    for key, (start, direction, normal, length, n_seg) in sides.items():
+        var, t, centres = _side_profiles(rgb, start, direction, normal, length, search_px, n_seg)
+        hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
+        hits = [(c, e) for c, e in hits if e is not None]
+        if not hits:
+            offsets[key] = (0.0, length / 2.0)
+            continue
+        cs, es = np.array([h[0] for h in hits]), np.array([h[1] for h in hits])
+        med = np.median(es)
+        keep = np.abs(es - med) <= 2.0
+        cs, es = cs[keep], es[keep]
+        if key in ("top", "bottom") and cs.size >= 3:
+            slope, icpt = np.polyfit(cs, es, 1)
+            # offset along the outward normal grows with s: rotate the side direction.
+            # top: normal = -across, so d(offset)/ds > 0 means the side tilts toward -across.
+            slopes.append(slope if key == "bottom" else -slope)
+            offsets[key] = (float(icpt + slope * length / 2.0), length / 2.0)
+        else:
+            offsets[key] = (float(np.mean(es)), length / 2.0)
+    # angle: the side line turns by atan(slope) towards +across when slope > 0 (bottom) ...
+    # a side moving toward +across as s (along) grows = axis turning clockwise as seen.
+    d_angle = -math.degrees(math.atan(float(np.mean(slopes)))) if slopes else 0.0
+    # each side's mid-point moved outward by its offset
+    centre = coarse.tube_to_image(np.array([big_h / 2.0, big_l / 2.0]))
+    top, bottom = offsets["top"][0], offsets["bottom"][0]
+    left, right = offsets["left"][0], offsets["right"][0]
+    height = big_h + top + bottom
+    length = big_l + left + right
+    shift = across * (bottom - top) / 2.0 + along * (right - left) / 2.0
+    return _from_centre(centre + shift, coarse.angle_deg + d_angle, length, height)
