@@ -11,6 +11,10 @@ import math
 from numba import njit, prange
 
 from ._jit import JIT, JIT_PARALLEL
+
+# helpers called per bead or per pair: inlined, so that no array arguments are
+# reference-counted on every call (that costs ~40 ns per array argument)
+JIT_INLINE = {**JIT, "inline": "always"}
 from .contact import OK, OVERFLOW, min_image
 
 
@@ -28,7 +32,7 @@ def wrap_positions(positions, lo, box_len, periodic):
                     positions[i, a] = x
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _cell_coord(x, lo, inv_cell, nc):
     c = int(math.floor((x - lo) * inv_cell))
     if c < 0:
@@ -66,7 +70,7 @@ def bin_beads(positions, lo, inv_cell, ncell, cell_of, cell_count, cell_start, c
         cell_count[c] += 1
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _neighbour_row(i, fill, out, base, positions, radii, inv_mass, cell_of, cell_start,
                    cell_beads, ncell, box_len, periodic, skin):
     """Count (fill=False) or write into out[base:] the half-list neighbours of row i."""

@@ -19,6 +19,10 @@ from numba import njit, prange
 
 from ._jit import JIT, JIT_PARALLEL
 
+# helpers called per bead or per pair: inlined, so that no array arguments are
+# reference-counted on every call (that costs ~40 ns per array argument)
+JIT_INLINE = {**JIT, "inline": "always"}
+
 SQRT_FIVE_SIXTHS = 0.91287092917527685576161630466800355658790782499663875
 
 # status codes (column 0 of a status row; column 1 holds the bead row, column 2 the partner)
@@ -28,7 +32,7 @@ OVERLAP = 2
 COINCIDENT = 3
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def hertz_mindlin(delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
                   ystar, gstar, beta, mu, clip, dt, shear, row, slot):
     """Force on bead i [N] and the torque direction n x F_t [N] of one contact.
@@ -95,7 +99,7 @@ def hertz_mindlin(delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
     return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, tx, ty, tz, fn
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def rolling_torque(mu_r, reff, fn, wx, wy, wz):
     """CDT rolling-resistance torque on i [N m] for relative spin w = w_i - w_j [rad/s]."""
     norm = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -105,7 +109,7 @@ def rolling_torque(mu_r, reff, fn, wx, wy, wz):
     return scale * wx, scale * wy, scale * wz
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def min_image(d, length, periodic):
     """Minimum-image component of a separation d [m] along an axis of period ``length``."""
     if periodic:
@@ -113,7 +117,7 @@ def min_image(d, length, periodic):
     return d
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, species,
                nbr_start, nbr_list, nbr_slot, partner, shear, box_len, periodic,
                ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
@@ -124,8 +128,13 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
     k_max = partner.shape[1]
     for i in range(lo, hi):
         xi, yi, zi = positions[i, 0], positions[i, 1], positions[i, 2]
+        vix, viy, viz = velocities[i, 0], velocities[i, 1], velocities[i, 2]
+        wix, wiy, wiz = omegas[i, 0], omegas[i, 1], omegas[i, 2]
         ri = radii[i]
         si = species[i]
+        mi = mass[i]
+        frozen_i = inv_mass[i] == 0.0
+        fix = fiy = fiz = tix = tiy = tiz = 0.0
         for e in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr_list[e]
             dx = min_image(xi - positions[j, 0], lx, px)
@@ -166,47 +175,52 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
                 status[0], status[1], status[2] = OVERLAP, i, j
             cri = ri - 0.5 * delta
             crj = rj - 0.5 * delta
-            wrx = cri * omegas[i, 0] + crj * omegas[j, 0]
-            wry = cri * omegas[i, 1] + crj * omegas[j, 1]
-            wrz = cri * omegas[i, 2] + crj * omegas[j, 2]
-            vrx = velocities[i, 0] - velocities[j, 0]
-            vry = velocities[i, 1] - velocities[j, 1]
-            vrz = velocities[i, 2] - velocities[j, 2]
+            wjx, wjy, wjz = omegas[j, 0], omegas[j, 1], omegas[j, 2]
+            wrx = cri * wix + crj * wjx
+            wry = cri * wiy + crj * wjy
+            wrz = cri * wiz + crj * wjz
+            vrx = vix - velocities[j, 0]
+            vry = viy - velocities[j, 1]
+            vrz = viz - velocities[j, 2]
             if inv_mass[j] == 0.0:
-                meff = mass[i]
-            elif inv_mass[i] == 0.0:
+                meff = mi
+            elif frozen_i:
                 meff = mass[j]
             else:
-                meff = mass[i] * mass[j] / (mass[i] + mass[j])
+                meff = mi * mass[j] / (mi + mass[j])
             reff = ri * rj / radsum
             sj = species[j]
             fx, fy, fz, tx, ty, tz, fn = hertz_mindlin(
                 delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
                 ystar[si, sj], gstar[si, sj], beta[si, sj], mu[si, sj], clip, dt,
                 shear, i, slot)
-            fbuf[i, 0] += fx
-            fbuf[i, 1] += fy
-            fbuf[i, 2] += fz
+            fix += fx
+            fiy += fy
+            fiz += fz
             fbuf[j, 0] -= fx
             fbuf[j, 1] -= fy
             fbuf[j, 2] -= fz
-            tbuf[i, 0] -= cri * tx
-            tbuf[i, 1] -= cri * ty
-            tbuf[i, 2] -= cri * tz
+            tix -= cri * tx
+            tiy -= cri * ty
+            tiz -= cri * tz
             tbuf[j, 0] -= crj * tx
             tbuf[j, 1] -= crj * ty
             tbuf[j, 2] -= crj * tz
             mur = mu_roll[si, sj]
             if mur > 0.0:
-                rx, ry, rz = rolling_torque(mur, reff, fn, omegas[i, 0] - omegas[j, 0],
-                                            omegas[i, 1] - omegas[j, 1],
-                                            omegas[i, 2] - omegas[j, 2])
-                tbuf[i, 0] += rx
-                tbuf[i, 1] += ry
-                tbuf[i, 2] += rz
+                rx, ry, rz = rolling_torque(mur, reff, fn, wix - wjx, wiy - wjy, wiz - wjz)
+                tix += rx
+                tiy += ry
+                tiz += rz
                 tbuf[j, 0] -= rx
                 tbuf[j, 1] -= ry
                 tbuf[j, 2] -= rz
+        fbuf[i, 0] += fix
+        fbuf[i, 1] += fiy
+        fbuf[i, 2] += fiz
+        tbuf[i, 0] += tix
+        tbuf[i, 1] += tiy
+        tbuf[i, 2] += tiz
 
 
 @njit(**JIT_PARALLEL)

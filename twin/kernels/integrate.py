@@ -16,6 +16,10 @@ import math
 from numba import njit, prange
 
 from ._jit import JIT, JIT_PARALLEL
+
+# helpers called per bead or per pair: inlined, so that no array arguments are
+# reference-counted on every call (that costs ~40 ns per array argument)
+JIT_INLINE = {**JIT, "inline": "always"}
 from .walls import bead_wall_forces
 
 OK = 0
@@ -23,7 +27,7 @@ NON_FINITE = 4
 OUTSIDE = 5
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _chunk(c, n_chunks, n):
     return (n * c) // n_chunks, (n * (c + 1)) // n_chunks
 
@@ -39,29 +43,53 @@ def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv
     n = positions.shape[0]
     n_chunks = max_disp_sq.shape[0]
     half = 0.5 * dt
+    check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
+    lox, loy, loz = lo[0], lo[1], lo[2]
+    hix, hiy, hiz = hi[0], hi[1], hi[2]
     for c in prange(n_chunks):
         start, stop = _chunk(c, n_chunks, n)
         worst = 0.0
+        bad, bad_code, bad_axis = -1, OK, 0
         for i in range(start, stop):
             im = inv_mass[i]
             ii = inv_inertia[i]
-            d2 = 0.0
-            for a in range(3):
-                v = velocities[i, a] + half * forces[i, a] * im
-                velocities[i, a] = v
-                omegas[i, a] += half * torques[i, a] * ii
-                x = positions[i, a] + dt * v
-                positions[i, a] = x
-                d = x - xref[i, a]
-                d2 += d * d
-                if status[c, 0] == OK:
-                    if not math.isfinite(x):
-                        status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
-                    elif not periodic[a] and (x < lo[a] or x > hi[a]):
-                        status[c, 0], status[c, 1], status[c, 2] = OUTSIDE, i, a
+            vx = velocities[i, 0] + half * forces[i, 0] * im
+            vy = velocities[i, 1] + half * forces[i, 1] * im
+            vz = velocities[i, 2] + half * forces[i, 2] * im
+            velocities[i, 0] = vx
+            velocities[i, 1] = vy
+            velocities[i, 2] = vz
+            omegas[i, 0] += half * torques[i, 0] * ii
+            omegas[i, 1] += half * torques[i, 1] * ii
+            omegas[i, 2] += half * torques[i, 2] * ii
+            x = positions[i, 0] + dt * vx
+            y = positions[i, 1] + dt * vy
+            z = positions[i, 2] + dt * vz
+            positions[i, 0] = x
+            positions[i, 1] = y
+            positions[i, 2] = z
+            dx = x - xref[i, 0]
+            dy = y - xref[i, 1]
+            dz = z - xref[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
             if d2 > worst:
                 worst = d2
+            if bad < 0:
+                if not math.isfinite(x):
+                    bad, bad_code, bad_axis = i, NON_FINITE, 0
+                elif not math.isfinite(y):
+                    bad, bad_code, bad_axis = i, NON_FINITE, 1
+                elif not math.isfinite(z):
+                    bad, bad_code, bad_axis = i, NON_FINITE, 2
+                elif check_x and (x < lox or x > hix):
+                    bad, bad_code, bad_axis = i, OUTSIDE, 0
+                elif check_y and (y < loy or y > hiy):
+                    bad, bad_code, bad_axis = i, OUTSIDE, 1
+                elif check_z and (z < loz or z > hiz):
+                    bad, bad_code, bad_axis = i, OUTSIDE, 2
         max_disp_sq[c] = worst
+        if bad >= 0 and status[c, 0] == OK:
+            status[c, 0], status[c, 1], status[c, 2] = bad_code, bad, bad_axis
 
 
 @njit(**JIT_PARALLEL)

@@ -12,10 +12,14 @@ ordinary beads for the pair kernel; see :func:`twin.scenes.frozen_bead_layer`.
 from numba import njit
 
 from ._jit import JIT
+
+# helpers called per bead or per pair: inlined, so that no array arguments are
+# reference-counted on every call (that costs ~40 ns per array argument)
+JIT_INLINE = {**JIT, "inline": "always"}
 from .contact import OK, OVERLAP, hertz_mindlin, rolling_torque
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def bead_wall_forces(i, positions, velocities, omegas, radii, mass, species, wall_axis,
                      wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
                      wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status):
