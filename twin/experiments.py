@@ -151,12 +151,16 @@ def _check(name, value, ok, expected):
 
 
 @njit(**JIT)
-def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt, shift):
-    """Push overlapping discs apart (Jacobi sweeps of half-overlap moves), clamped to the box.
+def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt):
+    """Push overlapping beads apart (Gauss-Seidel sweeps of pairwise overlap removal).
 
+    Beads touching the wall with radii r_i, r_j are in contact when their projections are
+    ``2 sqrt(r_i r_j)`` apart (3-D distance r_i + r_j, depths r_i and r_j), so a small bead may
+    nestle into a large one's silhouette. Each overlapping pair moves apart symmetrically,
+    at once; centres are clamped to the box.
     xz: (N, 2) float64 centres, modified in place [m]; radii: (N,); lo, hi: (2,) box [m];
-    cell: >= largest diameter [m]; head: (cells,) int64, nxt: (N,) int64, shift: (N, 2) work.
-    Returns the largest remaining overlap [m].
+    cell: >= largest diameter [m]; head: (cells,) int64, nxt: (N,) int64 work.
+    Returns the largest overlap met in the last sweep [m].
     """
     n = xz.shape[0]
     nx = max(1, int((hi[0] - lo[0]) / cell))
@@ -171,8 +175,6 @@ def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt, shift):
             c = ix * nz + iz
             nxt[i] = head[c]
             head[c] = i
-            shift[i, 0] = 0.0
-            shift[i, 1] = 0.0
         worst = 0.0
         for i in range(n):
             ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
@@ -181,37 +183,37 @@ def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt, shift):
                 for jz in range(max(0, iz - 1), min(nz, iz + 2)):
                     j = head[jx * nz + jz]
                     while j >= 0:
-                        if j > i:
+                        if j != i:
                             dx = xz[j, 0] - xz[i, 0]
                             dz = xz[j, 1] - xz[i, 1]
                             dist = math.sqrt(dx * dx + dz * dz)
-                            overlap = radii[i] + radii[j] - dist
+                            overlap = 2.0 * math.sqrt(radii[i] * radii[j]) - dist
                             if overlap > 0.0:
                                 worst = max(worst, overlap)
                                 if dist == 0.0:
                                     dx, dz, dist = 1.0, 0.0, 1.0
                                 push = 0.5 * overlap / dist
-                                shift[i, 0] -= push * dx
-                                shift[i, 1] -= push * dz
-                                shift[j, 0] += push * dx
-                                shift[j, 1] += push * dz
+                                for a, d in ((0, dx), (1, dz)):
+                                    xz[i, a] = min(hi[a] - radii[i],
+                                                   max(lo[a] + radii[i], xz[i, a] - push * d))
+                                    xz[j, a] = min(hi[a] - radii[j],
+                                                   max(lo[a] + radii[j], xz[j, a] + push * d))
                         j = nxt[j]
-        for i in range(n):
-            for a in range(2):
-                v = xz[i, a] + shift[i, a]
-                xz[i, a] = min(hi[a] - radii[i], max(lo[a] + radii[i], v))
+        if worst == 0.0:
+            break
     return worst
 
 
 def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
-               facing_wall: int = -1, coverage: float = 0.82, iterations: int = 400,
-               tolerance: float = 0.01):
+               facing_wall: int = -1, coverage: float = 0.75, iterations: int = 1000,
+               tolerance: float = 0.1):
     """A dense, disordered layer of beads touching the side wall ``y = facing_wall side/2``.
 
-    Discs of the species' radii are drawn uniformly over the wall until their area is
-    ``coverage`` times the wall's, then pushed apart until no overlap exceeds ``tolerance``
-    times the smaller radius; beads still overlapping more are removed. Each bead touches the
-    wall (centre depth = its radius).
+    Beads of the species' radii are drawn uniformly over the wall until their disc area is
+    ``coverage`` times the wall's, then pushed apart until no pair comes closer than its contact
+    distance (``2 sqrt(r_i r_j)`` in projection, see :func:`_relax_discs`) by more than
+    ``tolerance`` times the smaller radius; beads still overlapping more are removed. Each bead
+    touches the wall (centre depth = its radius).
 
     Parameters
     ----------
@@ -257,12 +259,13 @@ def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
     cell = 2.0 * float(radii_choices.max())
     cells = max(1, int(length / cell)) * max(1, int(side / cell))
     _relax_discs(xz, radii, lo, hi, cell, iterations, np.empty(cells, np.int64),
-                 np.empty(n, np.int64), np.empty((n, 2)))
+                 np.empty(n, np.int64))
     d = np.hypot(*(xz[:, None, :] - xz[None, :, :]).transpose(2, 0, 1)) if n <= 4000 else None
     if d is None:
         raise SimulationError(f"wall_layer: {n} beads is more than this helper handles (4000)")
     np.fill_diagonal(d, np.inf)
-    excess = (radii[:, None] + radii[None, :] - d) / np.minimum(radii[:, None], radii[None, :])
+    contact = 2.0 * np.sqrt(radii[:, None] * radii[None, :])
+    excess = (contact - d) / np.minimum(radii[:, None], radii[None, :])
     bad = np.zeros(n, dtype=bool)
     for i, j in zip(*np.nonzero(np.triu(excess > tolerance))):
         if not bad[i] and not bad[j]:

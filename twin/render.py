@@ -9,8 +9,8 @@ along ``+z`` after a turn (``s = +1``): ``v = side/2 + s z``. A bead's depth beh
 
 The beads whose surface comes within ``Camera.depth_of_field`` of the wall (the layer touching it)
 are drawn in full light; beads further back (up to ``Camera.behind_depth``) show through the
-gaps, shadowed by ``Camera.behind_gain``, and are labelled with their colour (or, with
-``label_behind=False``, as "neither"). The nearest visible surface wins each pixel (z-buffer).
+gaps, shadowed by ``Camera.behind_gain``, and are labelled "neither" (0), as in rockrotate's
+test painter (or, with ``label_behind=True``, with their colour). The nearest visible surface wins each pixel (z-buffer).
 Interior pixels with no bead show the void colour (label 0), the rest the background.
 
 Every photograph carries its exact truth: the label image (0 none, 1 A, 2 B) in the tube frame
@@ -62,7 +62,8 @@ class Camera:
     behind_gain : float
         Brightness factor of those shadowed beads [-], in [0, 1].
     label_behind : bool
-        Label the shadowed beads with their colour (True) or as "neither" (False).
+        Label the shadowed beads with their colour (True) or as "neither" (False, the
+        convention of rockrotate's test painter).
     tilt_in_image : bool
         Show the tube rotated by its rock angle (right-leaning: the x = L end lower).
     ambient, diffuse, specular, shininess : float
@@ -88,13 +89,13 @@ class Camera:
 
     px_per_mm: float = 5.0
     margin_px: int = 24
-    background: tuple = (236, 236, 230)
+    background: tuple = (32, 32, 32)
     void: tuple = (30, 28, 32)
     colours: tuple = ((214, 52, 40), (40, 86, 200))
     depth_of_field: float = 1.0e-3
     behind_depth: float = 12.0e-3
-    behind_gain: float = 0.55
-    label_behind: bool = True
+    behind_gain: float = 0.12
+    label_behind: bool = False
     tilt_in_image: bool = False
     ambient: float = 0.5
     diffuse: float = 0.55
