@@ -60,6 +60,9 @@ class ImageMeasurement:
         Tube-frame label image (0 neither, 1 A, 2 B), when asked for.
     path : str or None
         Source file, if the image came from one.
+    illumination : tuple of float
+        Coefficients of the fitted log-illumination field over the tube frame
+        (``segment`` polynomial terms), to reproduce the classification.
     """
 
     intensity_of_segregation: float
@@ -76,6 +79,7 @@ class ImageMeasurement:
     model: ColourModel | None = field(default=None, repr=False)
     labels: NDArray[np.uint8] | None = field(default=None, repr=False)
     path: str | None = None
+    illumination: tuple = field(default=(), repr=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (NaN as None)."""
@@ -394,4 +398,5 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         intensity_of_segregation=i_s, fraction_a=fraction_a(count_a, count_b), lacey=lacey,
         cells_used=int(useful.sum()), concentrations=concentrations(count_a, count_b, useful),
         useful=useful, count_a=count_a, count_b=count_b, grid=(rows, cols), tube=prep.tube,
-        scale=float(scale), model=model, labels=labels, path=prep.path)
+        scale=float(scale), model=model, labels=labels, path=prep.path,
+        illumination=tuple(float(c) for c in coef))

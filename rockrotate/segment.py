@@ -11,7 +11,7 @@ leave ``u`` alone; a white-balance cast shifts ``u`` by a constant.
 Model
 -----
 A Gaussian mixture of ``K`` components in ``(u1, u2, w - f(p, q))``, where ``f`` is a smooth
-illumination field (a cubic polynomial over the tube frame, ``p`` along, ``q`` across, both in
+illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q`` across, both in
 [-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
 correction). Components whose distributions overlap (Bhattacharyya coefficient >=
 ``MERGE_OVERLAP``) are one colour: a bead's lit face, its shaded rim and its highlight form one
@@ -48,12 +48,13 @@ EPS = 1e-3                 # linear-light offset before the log [-] (~3/255 in s
 N_COMPONENTS = 6           # mixture components [-]
 CORE_VALLEY = 0.8          # density ratio above which two components are one cloud [-]
 CHROMA_DISTINCT = 3.0      # chromaticity distance of two different hues [Mahalanobis]
-VALLEY_DEPTH = 0.2         # relative depth of the lit/shadow valley in a hue's brightness [-]
+SHADOW_GAP = (1.0, 3.2)    # log-brightness gap of a colour's own shadow below it [-]
+SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
 W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
-POLY_DEGREE = 3            # illumination field: total degree in (p, q)
+POLY_DEGREE = 2            # illumination field: total degree in (p, q)
 _MODEL_VERSION = 1
 
 
@@ -121,7 +122,8 @@ class ColourModel:
     classes : tuple of K int
         Label of each component: 0 neither, 1 colour A (small beads), 2 colour B.
     colour_a, colour_b : str
-        Typical lit colour of A and B as ``#RRGGBB`` (for overlays and reports).
+        Typical lit colour of A and B as ``#RRGGBB`` (for overlays and reports); ``#000000``
+        for a colour absent from the model (beads of one colour only).
     pinned : bool
         True when the classes were matched to user-given nominal colours.
     shade_floor : (float, float) or None
@@ -146,9 +148,10 @@ class ColourModel:
                 and len(self.classes) == k):
             raise RockrotateError("colour model: means, covariances, weights and classes must "
                                   "have one entry per component (at least 2)")
-        if not ({1, 2} <= set(int(c) for c in self.classes) <= {0, 1, 2}):
-            raise RockrotateError(f"colour model: classes must include 1 and 2 and lie in "
-                                  f"{{0, 1, 2}}, got {self.classes}")
+        labels = set(int(c) for c in self.classes)
+        if not (labels <= {0, 1, 2} and labels & {1, 2}):
+            raise RockrotateError(f"colour model: classes must lie in {{0, 1, 2}} and include a "
+                                  f"bead colour, got {self.classes}")
         means = np.asarray(self.means, dtype=np.float64)
         covs = np.asarray(self.covariances, dtype=np.float64)
         weights = np.asarray(self.weights, dtype=np.float64)
@@ -358,14 +361,24 @@ def _binned(x):
 
 
 def _fit_field(x, pq_design, log_r, means, covs, fixed_constant):
-    """Weighted least squares for the illumination field given responsibilities."""
+    """Robust weighted least squares for the log-illumination field.
+
+    Each sample's target is its ``w`` minus its components' mean brightness (weighted by
+    responsibility over variance); Huber reweighting (at 1.5 standard deviations) keeps
+    samples that fit no component's brightness (voids taken for beads) from bending the field.
+    """
     r = np.exp(log_r)
     inv_var = 1.0 / covs[:, 2, 2]
     weight = r @ inv_var
     target = x[:, 2] - (r @ (means[:, 2] * inv_var)) / weight
     design = pq_design if not fixed_constant else pq_design[:, 1:]
-    sw = np.sqrt(weight)[:, None]
-    coef, *_ = np.linalg.lstsq(design * sw, target * sw[:, 0], rcond=None)
+    robust = np.ones_like(weight)
+    coef = np.zeros(design.shape[1])
+    for _ in range(4):
+        sw = np.sqrt(weight * robust)[:, None]
+        coef, *_ = np.linalg.lstsq(design * sw, target * sw[:, 0], rcond=None)
+        z = np.abs(target - design @ coef) * np.sqrt(weight)
+        robust = np.where(z <= 1.5, 1.0, 1.5 / np.maximum(z, 1e-12))
     if fixed_constant:
         coef = np.r_[0.0, coef]
     return coef
@@ -540,18 +553,34 @@ def _label_components(means, covs, weights, colors, x=None):
     colours of the same chromaticity (e.g. a grey between black and white beads) are neither.
     """
     groups = _cores(means, covs, weights)
-    if len(groups) < 2:
-        raise RockrotateError("found only one colour cloud in the tube: cannot tell two bead "
-                              "colours apart")
-    cores = groups[:2]
-    core_stats = []
-    for g in cores:
+
+    def stats(g):
         w = weights[g] / weights[g].sum()
         m = (w[:, None] * means[g]).sum(axis=0)
         c = sum(wi * (covs[k] + np.outer(means[k] - m, means[k] - m)) for wi, k in zip(w, g))
-        core_stats.append((m, c))
+        return m, c
+
+    # the heaviest cloud is one bead colour; lighter clouds of its hue and brightness (its
+    # shading split over several clouds) join it; the next different cloud is the other colour
+    first, second = list(groups[0]), None
+    for g in groups[1:]:
+        m1, c1 = stats(first)
+        m, c = stats(g)
+        if (_chroma_distance(m, c, m1, c1) < CHROMA_DISTINCT
+                and abs(m[2] - m1[2]) < SHADOW_GAP[0]):
+            first += list(g)
+        elif second is None:
+            second = list(g)
+    if second is None:
+        return _single_colour(means, covs, weights, first, colors)
+    cores = [first, second]
+    core_stats = [stats(first), stats(second)]
     (m1, c1), (m2, c2) = core_stats
     distinct = _chroma_distance(m1, c1, m2, c2) >= CHROMA_DISTINCT
+    gap = m1[2] - m2[2]
+    if (not distinct and SHADOW_GAP[0] <= gap <= SHADOW_GAP[1]
+            and weights[cores[1]].sum() < SHADOW_WEIGHT * weights[cores[0]].sum()):
+        return _single_colour(means, covs, weights, cores[0], colors)
     classes = np.zeros(means.shape[0], dtype=np.int64)
     classes[cores[0]] = 1
     classes[cores[1]] = 2
@@ -584,12 +613,66 @@ def _label_components(means, covs, weights, colors, x=None):
     return classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors))
 
 
-def _shade_floors(x, means, covs, weights, classes, core_means) -> list[float]:
-    """Per bead hue, the log brightness of the valley between its lit beads and the shadow.
+def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
+    """Kittler-Illingworth minimum-error threshold of ``values`` within [lo, hi].
 
-    The samples of each hue (A or B by the mixture's posterior mass) give a histogram of
-    ``w``; the floor is its lowest point between the core and 3 log units below it
-    (Gaussian-smoothed, 0.08 wide), or the bottom of that range when it only decreases.
+    Models the histogram as two Gaussians split at T and picks the T that minimises
+    ``P1 ln s1 + P2 ln s2 - P1 ln P1 - P2 ln P2`` (the Bayes error of that model).
+    J. Kittler and J. Illingworth, Pattern Recognition 19, 41 (1986).
+    """
+    edges = np.arange(lo, hi + step, step)
+    hist, _ = np.histogram(values, bins=edges)
+    if hist.sum() < 50:
+        return None
+    h = hist.astype(np.float64)
+    c = 0.5 * (edges[1:] + edges[:-1])
+    p1 = np.cumsum(h)[:-1]
+    p2 = h.sum() - p1
+    s1 = np.cumsum(h * c)[:-1]
+    s2 = (h * c).sum() - s1
+    q1 = np.cumsum(h * c * c)[:-1]
+    q2 = (h * c * c).sum() - q1
+    ok = (p1 >= 5) & (p2 >= 5)
+    if not np.any(ok):
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v1 = np.maximum(q1 / p1 - (s1 / p1) ** 2, 0) + step * step / 12
+        v2 = np.maximum(q2 / p2 - (s2 / p2) ** 2, 0) + step * step / 12
+        f1, f2 = p1 / h.sum(), p2 / h.sum()
+        j = f1 * np.log(v1) / 2 + f2 * np.log(v2) / 2 - f1 * np.log(f1) - f2 * np.log(f2)
+    j[~ok] = np.inf
+    return float(edges[1:-1][int(np.argmin(j))])
+
+
+def _single_colour(means, covs, weights, core, colors):
+    """Classes when the beads have one colour only (the second cloud is its own shadow).
+
+    The colour is A unless nominal colours are given and it is nearer B's.
+    """
+    w = weights[core] / weights[core].sum()
+    m = (w[:, None] * means[core]).sum(axis=0)
+    c = sum(wi * covs[k] for wi, k in zip(w, core))
+    label = 1
+    lit = _lit_colour(means, weights, list(core))
+    if colors is not None:
+        def dist(nominal):
+            return float(np.sum((np.log(_srgb_to_linear(lit) + EPS)
+                                 - np.log(_srgb_to_linear(nominal) + EPS)) ** 2))
+        label = 1 if dist(colors[0]) <= dist(colors[1]) else 2
+    classes = np.zeros(means.shape[0], dtype=np.int64)
+    for k in range(means.shape[0]):
+        same_hue = _chroma_distance(means[k], covs[k], m, c) <= CHROMA_DISTINCT
+        if k in core or (same_hue and means[k][2] >= m[2] - SHADE_RANGE):
+            classes[k] = label
+    hexes = [_hex(lit), "#000000"] if label == 1 else ["#000000", _hex(lit)]
+    return classes, hexes[0], hexes[1], None
+
+
+def _shade_floors(x, means, covs, weights, classes, core_means) -> list[float]:
+    """Per bead hue, the log brightness that splits its lit beads from the shadow.
+
+    The samples of each hue (A or B by the chromaticity marginal of their components) are
+    thresholded in ``w`` by minimum-error thresholding over [core - 3, core + 1].
     """
     bead = classes > 0
     log_r, _ = _log_resp(x[:, :2], means[bead][:, :2], covs[bead][:, :2, :2],
@@ -599,28 +682,9 @@ def _shade_floors(x, means, covs, weights, classes, core_means) -> list[float]:
     side = np.where(r[:, cls == 1].sum(axis=1) >= r[:, cls == 2].sum(axis=1), 1, 2)
     floors = []
     for label, core in zip((1, 2), core_means):
-        w = x[side == label, 2]
-        lo, hi = core[2] - 3.0, core[2] - 0.2
-        edges = np.arange(lo - 0.5, core[2] + 0.02, 0.02)
-        hist, _ = np.histogram(w, bins=edges)
-        kernel = np.exp(-0.5 * (np.arange(-12, 13) * 0.02 / 0.08) ** 2)
-        smooth = np.convolve(hist.astype(float), kernel / kernel.sum(), mode="same")
-        centres = 0.5 * (edges[1:] + edges[:-1])
-        top_zone = np.flatnonzero(centres >= core[2] - 0.5)
-        zone = np.flatnonzero((centres >= lo) & (centres <= core[2] - 0.3))
-        if w.size == 0 or zone.size < 3 or top_zone.size == 0:
-            floors.append(float(lo))
-            continue
-        top = top_zone[int(np.argmax(smooth[top_zone]))]
-        # deepest valley: lowest point relative to the lower of the peaks either side
-        left = np.maximum.accumulate(smooth[zone])
-        right = np.array([smooth[k:top + 1].max() for k in zone])
-        depth = np.minimum(left, right) - smooth[zone]
-        j = int(np.argmax(depth))
-        if depth[j] > VALLEY_DEPTH * min(left[j], right[j]):
-            floors.append(float(centres[zone[j]]))
-        else:
-            floors.append(float(lo))
+        lo = core[2] - 3.0
+        t = _minimum_error_threshold(x[side == label, 2], lo, core[2] + 1.0)
+        floors.append(float(lo) if t is None else t)
     return floors
 
 
@@ -637,7 +701,8 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
                                    shade_floor=floors)
 
 
-def calibrate(images: Sequence, *, colors=None, roi=None, seed: int = 0) -> ColourModel:
+def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,
+              seed: int = 0) -> ColourModel:
     """Fit one colour model to one or several photographs (e.g. a whole time series).
 
     Parameters
@@ -649,6 +714,8 @@ def calibrate(images: Sequence, *, colors=None, roi=None, seed: int = 0) -> Colo
         which. Without them A is the colour of the smaller beads.
     roi : (x0, y0, x1, y1), optional
         Tube interior box (the same for every image); detected per image when None.
+    scale : float
+        Analyse the images resized by this factor, in (0, 1].
     seed : int
         Seed of the mixture initialisation.
 
@@ -656,13 +723,20 @@ def calibrate(images: Sequence, *, colors=None, roi=None, seed: int = 0) -> Colo
     -------
     ColourModel
     """
-    from .measure import _prepare, _size_ab
+    from .measure import _prepare
 
     if isinstance(images, (str, os.PathLike, np.ndarray)):
         images = [images]
     if len(images) == 0:
         raise RockrotateError("calibrate needs at least one image")
-    prepared = [_prepare(img, roi=roi, scale=1.0) for img in images]
+    prepared = [_prepare(img, roi=roi, scale=scale) for img in images]
+    return calibrate_prepared(prepared, colors=colors, seed=seed)
+
+
+def calibrate_prepared(prepared, *, colors=None, seed: int = 0) -> ColourModel:
+    """:func:`calibrate` on images already loaded and located (``measure._prepare``)."""
+    from .measure import _size_ab
+
     model = fit_samples([p.sample for p in prepared], colors=colors, seed=seed)
     if colors is None:
         model = _size_ab(model, prepared)
