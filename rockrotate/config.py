@@ -166,14 +166,19 @@ class VerdictRules:
         Practical-significance margin delta [-]: rock_rotate is "clearly below" control when
         control - rock_rotate >= delta * reference and the difference is significant; the two
         are "indistinguishable" when the whole confidence interval of the difference lies
-        inside +-delta * reference (two one-sided tests, TOST). 0.25 means a quarter of the
-        segregated level: the paper's mixed cases (Fig. 2) drop by about half or more, and
-        finite-cell noise of a random mixture of a few hundred beads per cell is ~0.05-0.1
-        of the segregated level, well inside the margin.
+        inside +-delta * reference (two one-sided tests, TOST). 0.2 is a fifth of the
+        segregated level. The paper calls any significant drop "mixed" (Sec. VI); the
+        margin guards against small systematic differences between the two trials. It must
+        stay well below the drop a mixed tube shows: a random mixture is not at I_s = 0
+        but at a finite-cell floor that rises on finer grids (fewer beads per cell), so the
+        drop shrinks from ~60-70 % on a 4 x 20 grid of our painted 3/5 mm tubes to ~35-50 %
+        on small photographs or fine grids.
     boundary_margin : float
         Margin [-] for rock_rotate's left- and right-leaning plateaus to "disagree
         systematically" (boundary, Fig. 4b): |left - right| >= margin * reference and
-        significant. The same quarter of the segregated level.
+        significant. 0.25, a quarter of the segregated level: in Fig. 4b one side is near
+        the mixed level and the other near the segregated one, a disagreement of most of
+        the segregated level, while the sides of a clear case agree within the noise.
     min_reference : float
         Floor of the reference level [-], so that a nearly unsegregated control does not
         turn tiny absolute differences into large relative ones. 0.02 is below any I_s a
@@ -192,7 +197,7 @@ class VerdictRules:
     """
 
     confidence: float = 0.95
-    relative_margin: float = 0.25
+    relative_margin: float = 0.2
     boundary_margin: float = 0.25
     min_reference: float = 0.02
     min_plateau_steps: int = 4

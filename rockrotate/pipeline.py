@@ -59,6 +59,15 @@ def _workers(requested: int | None, n_jobs: int) -> int:
     return max(1, min(requested or os.cpu_count() or 1, n_jobs))
 
 
+def _context():
+    """Start workers with ``forkserver`` where available: forking a process that already
+    runs threads (numba, dask, tqdm) can deadlock, and Python >= 3.12 warns about it."""
+    import multiprocessing
+
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
 def _map(function, items: list, *, workers: int, initializer=None, initargs=(),
          progress: bool, desc: str) -> list:
     """``[function(i) for i in items]`` in worker processes, in order, with a progress bar."""
@@ -76,7 +85,7 @@ def _map(function, items: list, *, workers: int, initializer=None, initargs=(),
                 bar.update()
             return out
         with ProcessPoolExecutor(max_workers=workers, initializer=initializer,
-                                 initargs=initargs) as pool:
+                                 initargs=initargs, mp_context=_context()) as pool:
             out = []
             for result in pool.map(function, items, chunksize=max(1, len(items) // (8 * workers))):
                 out.append(result)
@@ -444,8 +453,35 @@ def analyze_batch(root: str | Path, config: AnalysisConfig | None = None, *,
                                                          if c not in SUMMARY_COLUMNS])
     write_csv(out / "summary.csv", summary)
     problems = [p for r in results for p in r["problems"]]
+    problems += _batch_diagram(summary, out)
     failures = [p for r in results for p in r["failures"]]
     return BatchResult(summary=summary, problems=problems, failures=failures, out=out)
+
+
+def _batch_diagram(summary: pd.DataFrame, out: Path) -> list[str]:
+    """Write ``out/diagram.png`` (Fig. 5a of the batch, with the fit when K is bounded).
+
+    Returns a one-line note when the diagram or the fit cannot be made (missing metadata,
+    unbounded K); the batch itself is not failed by that.
+    """
+    from .fit import check_summary, fit_summary
+    from .io.write import write_figure
+    from .report import plot_phase_diagram
+
+    needed = ["small_mm", "large_mm", "length_cm", "height_cm", "concentration"]
+    usable = summary.dropna(subset=needed)
+    if usable.empty:
+        return [f"{out / 'diagram.png'}: not drawn (no experiment has "
+                f"{', '.join(needed)})"]
+    notes = []
+    try:
+        fit = fit_summary(usable)
+    except RockrotateError as error:
+        fit = None
+        notes.append(f"{out / 'diagram.png'}: drawn without a fitted curve ({error})")
+    frame = check_summary(usable, source="summary")
+    write_figure(out / "diagram.png", plot_phase_diagram(frame, fit=fit).figure, dpi=130)
+    return notes
 
 
 def _run_dask(jobs: list, scheduler, *, progress: bool) -> list:

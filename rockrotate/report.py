@@ -211,6 +211,15 @@ font-size:1.3em} li{margin:4px 0} .muted{color:#666;font-size:0.9em}
 """
 
 
+def _theory_line(metadata: Mapping[str, Any]) -> str:
+    ratio = metadata.get("f_over_fc")
+    if ratio is None:
+        return str(metadata.get("theory_note", "theory not evaluated"))
+    return (f"theory (Eq. 16, beta = {metadata.get('beta')}, alpha = {metadata.get('alpha')}): "
+            f"f/f_c = {ratio:.3g}, predicted {metadata.get('predicted')}; boundary at "
+            f"L = {metadata.get('boundary_length_cm', float('nan')):.4g} cm for this size ratio")
+
+
 def render_report_html(*, title: str, verdict: Mapping[str, Any], metadata: Mapping[str, Any],
                        figures: Mapping[str, bytes], overlays: Iterable[tuple[str, bytes]] = (),
                        problems: Iterable[str] = ()) -> str:
@@ -234,7 +243,8 @@ def render_report_html(*, title: str, verdict: Mapping[str, Any], metadata: Mapp
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
              f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
              f"<h1>{html.escape(title)}</h1>",
-             f"<p><span class='verdict' style='background:{colour}'>{html.escape(name)}</span></p>",
+             f"<p><span class='verdict' style='background:{colour}'>{html.escape(name)}</span>"
+             f" &nbsp; {html.escape(_theory_line(metadata))}</p>",
              "<h2>Why</h2><ul>" + "".join(f"<li>{html.escape(r)}</li>"
                                          for r in verdict.get("reasons", [])) + "</ul>"]
     problems = list(problems)
