@@ -127,3 +127,24 @@ def test_twin_experiment_cli(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == (
         "twin: error: --fidelity periodic: not available yet: needs the DEM engine")
     assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.slow
+def test_rockrotate_analyze_recovers_every_photographs_true_is(tmp_path):
+    # Closed loop at the experiment level: twin folder -> rockrotate's own pipeline.
+    # Measured here: 24 photographs of 3/5 mm, 46 cm, |error| median 0.0008, max 0.0045.
+    from rockrotate.config import AnalysisConfig
+    from rockrotate.pipeline import analyze_experiment
+
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rocks=12, seed=1)
+    exp = tmp_path / "exp"
+    write_continuum_experiment(spec, exp, photographs=True, camera=Camera(jpeg_quality=92,
+                                                                          noise_sigma=2.0))
+    result = analyze_experiment(exp, AnalysisConfig(progress=False, workers=1),
+                                out=tmp_path / "analysis")
+    truth = pd.read_csv(exp / "truth.csv")
+    merged = result.measurements.merge(truth, on=["trial", "side", "step"],
+                                       suffixes=("", "_model"), validate="one_to_one")
+    assert len(merged) == 24 and merged["error"].isna().all()
+    error = merged["intensity_of_segregation"] - merged["label_intensity_of_segregation"]
+    assert error.abs().max() <= 0.02, error.describe()
