@@ -6,7 +6,9 @@ when rock-and-rotate's left- and right-leaning images disagree (Fig. 4b). Here e
 confidence interval on a difference of plateau values (see :mod:`rockrotate.series`), judged
 against a practical margin measured in units of the control plateau (the segregated level):
 
-1. every series must have a plateau of ``min_plateau_steps`` steps and must not still drift;
+1. every series must have a plateau of ``min_plateau_steps`` steps and must not still drift
+   (except towards a wider gap — control rising, rock_rotate falling — when the verdict is
+   mixed);
 2. **boundary** if rock_rotate left - right is significant and at least ``boundary_margin``;
    the test goes on only if the two sides are shown to agree (interval inside the margin);
 3. **mixed** if control - rock_rotate is significantly > 0 and at least ``relative_margin``;
@@ -231,8 +233,11 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
     control = _mean(list(plateaus["control"].values()))
     reference = max(control.value, rules.min_reference)
 
-    # 1. Equilibrium: a plateau that still drifts by more than the margin is not one.
+    # 1. Equilibrium: a plateau that still drifts by more than the margin is not one. The
+    # one exception: control still rising or rock_rotate still falling can only widen a gap
+    # already found, so a "mixed" verdict stands (any other verdict would not).
     drifting = []
+    widening = True
     for trial, sides in plateaus.items():
         for side, p in sides.items():
             drift = Estimate(value=p.drift, uncertainty=p.drift_uncertainty, dof=p.dof)
@@ -243,13 +248,24 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
                         conf)
             decisions.append(d)
             if not d.passed:
+                widening &= (d.estimate > 0) == (trial == "control")
                 drifting.append(f"{trial}/{side} has not reached a plateau: it drifts by "
                                 f"{d.estimate:+.3f} ({_pct(d.statistic)} of the control level, "
                                 f"threshold {_pct(rules.max_drift)}) over its last "
                                 f"{p.steps} steps")
-    if drifting:
+    if drifting and not widening:
         reasons.extend(drifting)
         return result("inconclusive", reference)
+    if drifting:
+        pending = list(drifting)
+
+        def result(verdict, reference=None, _final=result):  # noqa: F811
+            if verdict == "mixed":
+                reasons.extend(f"{r}, towards a wider gap, which only strengthens 'mixed'"
+                               for r in pending)
+                return _final(verdict, reference)
+            reasons.extend(pending)
+            return _final("inconclusive", reference)
 
     # 2. Boundary: rock_rotate's left- and right-leaning plateaus disagree systematically.
     rock = plateaus["rock_rotate"]

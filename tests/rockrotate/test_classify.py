@@ -58,9 +58,10 @@ def test_false_mixed_rate_on_segregated_experiments_is_small():
 
 
 def test_drifting_series_is_inconclusive():
-    # Control still rising linearly by 0.3 over 15 steps: it has no plateau.
+    # rock_rotate still rising linearly by 0.28 over 15 steps, towards control: no plateau,
+    # and the drift could close the gap, so no verdict.
     table = experiment_table(CASES["mixed"], noise=0.005)
-    rows = table["trial"].eq("control")
+    rows = table["trial"].eq("rock_rotate")
     table.loc[rows, "intensity_of_segregation"] = 0.1 + 0.02 * table.loc[rows, "step"]
     verdict = classify_series(table)
     assert verdict.verdict == "inconclusive"
@@ -104,3 +105,14 @@ def test_input_table_is_not_modified():
     classify_series(table)
     assert table.equals(copy)
     assert np.isfinite(table["intensity_of_segregation"]).all()
+
+
+def test_control_still_rising_does_not_block_a_clear_mixed_verdict():
+    # Control climbs by 0.3 over its last steps but rock_rotate is already far below it: the
+    # control's equilibrium can only be higher, so the verdict is mixed, with the reason.
+    table = experiment_table(CASES["mixed"], noise=0.005)
+    rows = table["trial"].eq("control")
+    table.loc[rows, "intensity_of_segregation"] = 0.3 + 0.02 * table.loc[rows, "step"]
+    verdict = classify_series(table)
+    assert verdict.verdict == "mixed"
+    assert any("only strengthens 'mixed'" in r for r in verdict.reasons)
