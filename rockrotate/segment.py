@@ -632,7 +632,9 @@ def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
     s2 = (h * c).sum() - s1
     q1 = np.cumsum(h * c * c)[:-1]
     q2 = (h * c * c).sum() - q1
-    ok = (p1 >= 5) & (p2 >= 5)
+    # each side must hold a real population (>= 5 %): a lone tail has a tiny variance and
+    # would win the criterion without being a class
+    ok = (p1 >= 0.05 * h.sum()) & (p2 >= 0.05 * h.sum())
     if not np.any(ok):
         return None
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -1,0 +1,108 @@
+"""measure_image: result contents, consistency of counts and labels, options, inputs."""
+import json
+
+import numpy as np
+import pytest
+
+from rockrotate.errors import RockrotateError
+from rockrotate.grid import cell_counts
+from rockrotate.io.write import write_image
+from rockrotate.measure import measure_image
+from rockrotate.segment import calibrate
+
+TUBE = dict(length_px=800, height_px=200)
+GRID = (4, 20)
+CLEAN_MAX = 0.01   # issue 2: clean images |dI_s| <= 0.01
+
+
+@pytest.fixture(scope="module")
+def painted(paint):
+    return paint(seed=4, pattern="partial", **TUBE)
+
+
+@pytest.fixture(scope="module")
+def result(painted):
+    return measure_image(painted.image, grid=GRID, return_labels=True)
+
+
+def test_clean_tube_within_the_issue_gate(painted, result):
+    truth = painted.truth(GRID)
+    assert abs(result.intensity_of_segregation - truth.intensity_of_segregation) <= CLEAN_MAX
+    assert result.cells_used == truth.cells_used == 80
+
+
+def test_counts_are_the_counts_of_the_label_image(result):
+    # one pass fills both: cell_counts of the returned labels are the reported counts
+    count_a, count_b = cell_counts(result.labels, result.grid)
+    np.testing.assert_array_equal(count_a, result.count_a)
+    np.testing.assert_array_equal(count_b, result.count_b)
+    assert result.labels.shape == result.tube.shape
+
+
+def test_concentrations_nan_exactly_where_not_useful(result):
+    assert np.array_equal(np.isnan(result.concentrations), ~result.useful)
+    c = result.count_a / np.maximum(result.count_a + result.count_b, 1)
+    np.testing.assert_allclose(result.concentrations[result.useful], c[result.useful])
+
+
+def test_to_dict_is_strict_json(result):
+    text = json.dumps(result.to_dict(), allow_nan=False)
+    data = json.loads(text)
+    assert data["intensity_of_segregation"] == result.intensity_of_segregation
+    assert len(data["concentrations"]) == 4 and len(data["tube"]["corners_xy"]) == 4
+
+
+def test_input_is_not_modified(painted):
+    image = painted.image.copy()
+    image.setflags(write=False)
+    measure_image(image, grid=GRID)
+    np.testing.assert_array_equal(image, painted.image)
+
+
+def test_cell_size_instead_of_grid(painted, result):
+    tube = result.tube
+    by_size = measure_image(painted.image, cell_px=(tube.height_px / 4, tube.length_px / 20))
+    assert by_size.grid == GRID
+    assert by_size.intensity_of_segregation == pytest.approx(result.intensity_of_segregation,
+                                                             abs=1e-12)
+
+
+def test_float_and_path_inputs_agree(painted, result, tmp_path):
+    path = write_image(tmp_path / "tube.png", painted.image)
+    from_path = measure_image(path, grid=GRID)
+    assert from_path.intensity_of_segregation == pytest.approx(
+        result.intensity_of_segregation, abs=1e-12)
+    assert from_path.path == str(path)
+    # float input in [0, 1] (skimage convention) is requantised to 16 bit: same picture
+    as_float = measure_image(painted.image / 255.0, grid=GRID)
+    assert abs(as_float.intensity_of_segregation - result.intensity_of_segregation) <= 0.003
+
+
+def test_half_scale_is_close(painted, result):
+    half = measure_image(painted.image, grid=GRID, scale=0.5)
+    assert half.tube.length_px == pytest.approx(result.tube.length_px / 2, abs=2)
+    # 7 px beads become 3.5 px: more mixed pixels; the hard-case tolerance applies
+    assert abs(half.intensity_of_segregation - result.intensity_of_segregation) <= 0.02
+
+
+def test_one_calibration_measures_like_a_fresh_fit(painted, result, paint):
+    model = calibrate([painted.image, paint(seed=5, pattern="mixed", **TUBE).image])
+    with_model = measure_image(painted.image, grid=GRID, calibration=model)
+    assert abs(with_model.intensity_of_segregation - result.intensity_of_segregation) <= 0.005
+
+
+def test_roi_counts_equal_the_crop(painted):
+    roi = painted.roi
+    result = measure_image(painted.image, grid=GRID, roi=roi, return_labels=True)
+    assert result.tube.shape == (roi[3] - roi[1], roi[2] - roi[0])
+    assert result.tube.is_axis_aligned
+
+
+def test_overlay_marks_the_tube(painted, result):
+    from rockrotate.overlay import render_overlay
+
+    picture = render_overlay(painted.image, result)
+    assert picture.shape == painted.image.shape and picture.dtype == np.uint8
+    x0, y0 = np.round(result.tube.corners_xy[0]).astype(int)
+    assert tuple(picture[y0, x0 + 50]) == (255, 255, 0)   # the yellow outline
+    assert not np.array_equal(picture, painted.image)

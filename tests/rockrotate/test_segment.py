@@ -1,0 +1,99 @@
+"""Colour model: features, persistence, calibration, pinned colours, the LUT kernel."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rockrotate.errors import RockrotateError
+from rockrotate.segment import (ColourModel, _minimum_error_threshold, calibrate, features,
+                                lookup_table, parse_colors)
+
+TUBE = dict(length_px=800, height_px=200)
+
+
+def test_grey_pixels_have_zero_chromaticity():
+    grey = np.array([[0, 0, 0], [77, 77, 77], [255, 255, 255]], np.uint8)
+    f = features(grey)
+    np.testing.assert_allclose(f[:, :2], 0.0, atol=1e-12)
+    assert f[0, 2] < f[1, 2] < f[2, 2]
+    # shading scales linear light: the same colour at half the light keeps its chromaticity
+    # up to the EPS offset (1e-3 of full scale) and the 8-bit rounding
+    lin = np.array([0.6, 0.2, 0.05])
+    enc = lambda c: np.round(255 * np.where(c <= 0.0031308, 12.92 * c,
+                                            1.055 * c ** (1 / 2.4) - 0.055)).astype(np.uint8)
+    u = features(np.stack([enc(lin), enc(lin / 2)]))[:, :2]
+    assert np.abs(u[0] - u[1]).max() < 0.05
+
+
+def test_minimum_error_threshold_splits_two_equal_gaussians(rng):
+    # overlapping (3 sigma apart), equal priors and widths: the Bayes threshold is the
+    # midpoint; 0.05 = 2.5 bins of 0.02 for the sampling noise of 40000 draws
+    x = np.r_[rng.normal(-0.6, 0.2, 20000), rng.normal(0.0, 0.2, 20000)]
+    assert _minimum_error_threshold(x, -1.6, 1.0) == pytest.approx(-0.3, abs=0.05)
+
+
+@pytest.fixture(scope="module")
+def model(paint):
+    return calibrate(paint(seed=2, pattern="partial", **TUBE).image)
+
+
+def test_calibration_makes_small_red_beads_a(model):
+    # the painter's default: A (small) red #d03a2f, B (large) blue #2f5fd0
+    a, b = parse_colors((model.colour_a, model.colour_b))
+    assert a[0] > a[2] and b[2] > b[0]
+
+
+def test_model_round_trips_through_json(model, tmp_path):
+    path = model.save(tmp_path / "model.json")
+    again = ColourModel.load(path)
+    assert again == model
+    assert json.loads(path.read_text())["format"] == "rockrotate.ColourModel"
+    assert again.swapped().swapped() == model
+
+
+def test_bad_model_files_are_errors(tmp_path):
+    with pytest.raises(RockrotateError, match="no such calibration file"):
+        ColourModel.load(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(RockrotateError, match="bad.json"):
+        ColourModel.load(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text('{"format": "something else"}')
+    with pytest.raises(RockrotateError, match="not a rockrotate colour model"):
+        ColourModel.load(tmp_path / "other.json")
+
+
+def test_pinned_colours_decide_a_against_the_size_rule(paint):
+    image = paint(seed=2, pattern="partial", **TUBE).image
+    pinned = calibrate(image, colors=("#2f5fd0", "#d03a2f"))
+    a, b = parse_colors((pinned.colour_a, pinned.colour_b))
+    assert a[2] > a[0] and b[0] > b[2] and pinned.pinned
+
+
+@pytest.mark.parametrize("text", ["#12345,#000000", "#000000", "red,blue", "#gggggg,#000000"])
+def test_bad_colour_strings_are_errors(text):
+    with pytest.raises(RockrotateError, match="colors"):
+        parse_colors(text)
+
+
+def test_lut_kernel_equals_its_python_version(model):
+    from rockrotate.kernels import build_lut
+    from rockrotate.segment import N_U, N_W
+
+    lut, axes = lookup_table(model)
+    arr = model.arrays
+    cov_u = arr["covs"][:, :2, :2]
+    args = (arr["means"], np.linalg.inv(arr["covs"]),
+            np.log(arr["weights"]) - 0.5 * np.linalg.slogdet(2 * math.pi * arr["covs"])[1],
+            np.linalg.inv(cov_u), np.log(arr["weights"]) - 0.5 * np.linalg.slogdet(
+                2 * math.pi * cov_u)[1], arr["classes"], axes)
+    floor = (np.array([0.0, *model.shade_floor]) if model.shade_floor is not None
+             else np.array([np.inf, 0.0, 0.0]))
+    small = np.zeros((3, N_U, 8), np.uint8)
+    # a slab of the table (3 u1 rows, 8 w bins) through the plain-Python kernel
+    sub_axes = axes.copy()
+    build_lut.py_func(*args[:6], sub_axes, 3, 8, floor, small)
+    full = np.zeros((3, N_U, 8), np.uint8)
+    build_lut(*args[:6], sub_axes, 3, 8, floor, full)
+    np.testing.assert_array_equal(small, full)
+    assert lut.shape == (N_U, N_U, N_W) and set(np.unique(lut)) <= {0, 1, 2}
