@@ -151,7 +151,7 @@ def _check(name, value, ok, expected):
 
 
 @njit(**JIT)
-def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt):
+def _relax_discs(xz, radii, lo, hi, cell, iterations, stop, head, nxt):
     """Push overlapping beads apart (Gauss-Seidel sweeps of pairwise overlap removal).
 
     Beads touching the wall with radii r_i, r_j are in contact when their projections are
@@ -159,8 +159,9 @@ def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt):
     nestle into a large one's silhouette. Each overlapping pair moves apart symmetrically,
     at once; centres are clamped to the box.
     xz: (N, 2) float64 centres, modified in place [m]; radii: (N,); lo, hi: (2,) box [m];
-    cell: >= largest diameter [m]; head: (cells,) int64, nxt: (N,) int64 work.
-    Returns the largest overlap met in the last sweep [m].
+    cell: >= largest diameter [m]; stop: end once no overlap exceeds this [m];
+    head: (cells,) int64, nxt: (N,) int64 work. Returns the largest overlap of the last sweep
+    [m].
     """
     n = xz.shape[0]
     nx = max(1, int((hi[0] - lo[0]) / cell))
@@ -199,9 +200,47 @@ def _relax_discs(xz, radii, lo, hi, cell, iterations, head, nxt):
                                     xz[j, a] = min(hi[a] - radii[j],
                                                    max(lo[a] + radii[j], xz[j, a] + push * d))
                         j = nxt[j]
-        if worst == 0.0:
+        if worst <= stop:
             break
     return worst
+
+
+@njit(**JIT)
+def _mark_overlaps(xz, radii, lo, hi, cell, tolerance, head, nxt, bad):
+    """Mark beads to remove so that no kept pair overlaps by more than ``tolerance`` times the
+    smaller radius (projected contact distance ``2 sqrt(r_i r_j)``); the later bead of a pair
+    goes. bad: (N,) bool output. Returns the number marked."""
+    n = xz.shape[0]
+    nx = max(1, int((hi[0] - lo[0]) / cell))
+    nz = max(1, int((hi[1] - lo[1]) / cell))
+    for c in range(nx * nz):
+        head[c] = -1
+    for i in range(n):
+        ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
+        iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
+        c = ix * nz + iz
+        nxt[i] = head[c]
+        head[c] = i
+        bad[i] = False
+    marked = 0
+    for i in range(n):
+        if bad[i]:
+            continue
+        ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
+        iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
+        for jx in range(max(0, ix - 1), min(nx, ix + 2)):
+            for jz in range(max(0, iz - 1), min(nz, iz + 2)):
+                j = head[jx * nz + jz]
+                while j >= 0:
+                    if j > i and not bad[j]:
+                        dx = xz[j, 0] - xz[i, 0]
+                        dz = xz[j, 1] - xz[i, 1]
+                        excess = 2.0 * math.sqrt(radii[i] * radii[j]) - math.sqrt(dx * dx + dz * dz)
+                        if excess > tolerance * min(radii[i], radii[j]):
+                            bad[j] = True
+                            marked += 1
+                    j = nxt[j]
+    return marked
 
 
 def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
@@ -242,8 +281,8 @@ def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
     _check("coverage", coverage, 0.0 < coverage <= 0.9, "in (0, 0.9]")
     _check("facing_wall", facing_wall, facing_wall in (-1, 1), "-1 or +1")
     area = length * side
-    mean_area = math.pi * float(np.mean(radii_choices ** 2))
-    count = int(2.0 * coverage * area / mean_area) + 16
+    # Enough draws to reach the coverage even if every bead were the smallest.
+    count = int(coverage * area / (math.pi * float(radii_choices.min()) ** 2)) + 16
     xz = np.column_stack([rng.random(count) * length, (rng.random(count) - 0.5) * side])
     y = np.full(count, facing_wall * 0.5 * side)
     centres = np.column_stack([xz[:, 0], y, xz[:, 1]])
@@ -258,18 +297,12 @@ def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
     n = xz.shape[0]
     cell = 2.0 * float(radii_choices.max())
     cells = max(1, int(length / cell)) * max(1, int(side / cell))
-    _relax_discs(xz, radii, lo, hi, cell, iterations, np.empty(cells, np.int64),
+    _relax_discs(xz, radii, lo, hi, cell, iterations,
+                 0.5 * tolerance * float(radii_choices.min()), np.empty(cells, np.int64),
                  np.empty(n, np.int64))
-    d = np.hypot(*(xz[:, None, :] - xz[None, :, :]).transpose(2, 0, 1)) if n <= 4000 else None
-    if d is None:
-        raise SimulationError(f"wall_layer: {n} beads is more than this helper handles (4000)")
-    np.fill_diagonal(d, np.inf)
-    contact = 2.0 * np.sqrt(radii[:, None] * radii[None, :])
-    excess = (contact - d) / np.minimum(radii[:, None], radii[None, :])
     bad = np.zeros(n, dtype=bool)
-    for i, j in zip(*np.nonzero(np.triu(excess > tolerance))):
-        if not bad[i] and not bad[j]:
-            bad[j] = True
+    _mark_overlaps(xz, radii, lo, hi, cell, tolerance, np.empty(cells, np.int64),
+                   np.empty(n, np.int64), bad)
     xz, radii, species = xz[~bad], radii[~bad], species[~bad]
     positions = np.column_stack([xz[:, 0], facing_wall * (0.5 * side - radii), xz[:, 1]])
     return positions, radii, species.astype(np.int64)

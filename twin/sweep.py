@@ -160,6 +160,8 @@ def run_sweep(specs, out, *, config=None, workers: int = 1, scheduler: str | Non
             record = json.loads((run_dir / "verdict.json").read_text(encoding="utf-8"))
             rows[i] = summary_row(record, run_dir, images=2 * spec.rocks,
                                   fidelity=spec.fidelity)
+            if progress is not None:
+                progress(1)
         else:
             todo.append(i)
     if todo:

@@ -27,6 +27,7 @@ def add_parser(subparsers):
                         help="local worker processes for the per-run work (1)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="dask.distributed scheduler to run on instead of local workers")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
     return parser
 
@@ -47,8 +48,18 @@ def run(args) -> int:
                         concentration=args.concentration, rocks=args.rocks,
                         fidelity=args.fidelity, seed=args.seed)
     start = time.perf_counter()
-    summary = run_sweep(specs, args.out, workers=max(1, args.workers),
-                        scheduler=args.scheduler)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs), desc="runs", unit="run", file=sys.stderr)
+    try:
+        summary = run_sweep(specs, args.out, workers=max(1, args.workers),
+                            scheduler=args.scheduler,
+                            progress=None if bar is None else bar.update)
+    finally:
+        if bar is not None:
+            bar.close()
     counts = summary["verdict"].value_counts().to_dict()
     print(f"{len(summary)} runs -> {args.out}/summary.csv ({counts}) in "
           f"{time.perf_counter() - start:.2f} s", file=sys.stderr)
