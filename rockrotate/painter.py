@@ -281,7 +281,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     albedo_ab = [_srgb_to_linear(_parse_hex(c, "colors")) for c in colors]
 
     front = _pack(rng_pack, length, height, radii_ab, site_prob, sweeps=30)
-    back = _pack(rng_pack, length, height, radii_ab, site_prob, sweeps=10)  # in shadow: rougher
+    back = _pack(rng_pack, length, height, radii_ab, site_prob, sweeps=4)  # in shadow: rougher
     beads = _bead_table(rng_look, front, back, albedo_ab, radii_ab)
     lights = _lights(rng_look)
     glare_phase = float(rng_look.random() * 2 * np.pi)
@@ -308,33 +308,35 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     bead_xy_img = to_image(beads["xy"])
     ids = _zbuffer((height_img, width_img), bead_xy_img, beads["r"], beads["z"])
 
-    # Per-pixel tube-frame coordinates (for wall, glare and the interior mask).
-    yy, xx = np.mgrid[0:height_img, 0:width_img].astype(np.float32)
-    dx, dy = xx + float(0.5 - centre_img[0]), yy + float(0.5 - centre_img[1])
-    tube_x = (cos_t * dx - sin_t * dy) + centre_tube[0]    # inverse rotation (rot.T)
-    tube_y = (sin_t * dx + cos_t * dy) + centre_tube[1]
-    del xx, yy, dx, dy
-
     wb = np.asarray(white_balance, dtype=np.float32)
     glare = None
     if wall_glare > 0:
-        glare = _glare_profile(tube_x / length, tube_y / height, float(wall_glare), glare_phase)
+        # per-pixel tube-frame coordinates of the pixel centres (inverse rotation, rot.T)
+        yy, xx = np.mgrid[0:height_img, 0:width_img].astype(np.float32)
+        dx, dy = xx + float(0.5 - centre_img[0]), yy + float(0.5 - centre_img[1])
+        del xx, yy
+        glare = _glare_profile((cos_t * dx - sin_t * dy + centre_tube[0]) / length,
+                               (sin_t * dx + cos_t * dy + centre_tube[1]) / height,
+                               float(wall_glare), glare_phase)
+        del dx, dy
 
     labels = _labels_from_ids(ids, beads)
     if glare is not None:
         labels[glare * wb.min() >= 1.0] = 0   # saturated whatever lies behind
 
     radiance = _shade(ids, beads, bead_xy_img, lights, float(specular))
-    interior = (tube_x >= 0) & (tube_x < length) & (tube_y >= 0) & (tube_y < height)
-    rim = max(3.0, 0.8 * radii_ab[0])
-    wall = ((tube_x >= -rim) & (tube_x < length + rim) & (tube_y >= -rim)
-            & (tube_y < height + rim) & ~interior)
     radiance[ids < 0] = _VOID_ALBEDO
-    radiance[wall] = _srgb_to_linear(_parse_hex(_WALL_EDGE, "wall"))
-    outside = ~(interior | wall)
+    # the wall seen edge-on in a rim around the interior, the backdrop outside it (these
+    # masks never touch a bead: every bead lies inside the interior)
+    rim = max(3.0, 0.8 * radii_ab[0])
+    grow = (np.abs(half) + rim) * np.sign(half)
+    interior = _polygon_mask((height_img, width_img), corners_xy)
+    outer = _polygon_mask((height_img, width_img), grow @ rot.T + centre_img)
+    radiance[outer & ~interior] = _srgb_to_linear(_parse_hex(_WALL_EDGE, "wall"))
+    outside = ~outer
     radiance[outside] = (_srgb_to_linear(_parse_hex(background, "background"))
                          * _smooth_field(rng_look, (height_img, width_img))[outside][:, None])
-    del interior, wall, outside
+    del interior, outer, outside
 
     illum = _illumination(corners_xy, (height_img, width_img), float(illumination_falloff),
                           light_angle)
@@ -746,6 +748,17 @@ def _glare_profile(u, v, strength, phase):
     along = 0.75 + 0.25 * np.sin(2 * np.pi * 1.3 * u + phase)
     inside = (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
     return (strength * band * along * inside).astype(np.float32)
+
+
+def _polygon_mask(shape, corners_xy):
+    """Pixels (H, W) bool whose centres lie in a convex polygon given in (x, y) [px]."""
+    import cv2
+
+    mask = np.zeros(shape, dtype=np.uint8)
+    # OpenCV puts pixel centres at integer coordinates; ours are at +0.5. 8 bits of subpixel.
+    points = np.rint((np.asarray(corners_xy) - 0.5) * 256.0).astype(np.int32)
+    cv2.fillConvexPoly(mask, points, 1, lineType=cv2.LINE_8, shift=8)
+    return mask.astype(bool)
 
 
 def _smooth_field(rng, shape, *, amplitude=0.15, nodes=(6, 9)):
