@@ -544,7 +544,10 @@ def _chroma_distance(m1, c1, m2, c2) -> float:
 
 
 def _label_components(means, covs, weights, colors, x=None):
-    """Classes of the components: the two heaviest clouds are the bead colours' cores.
+    """Classes of the components: the heaviest component and the heaviest one unlike it
+    (another hue, or the same hue at least ``SHADOW_GAP[0]`` brighter or darker) are the
+    cores of the two bead colours, unless the second is the first's own shadow (same hue,
+    darker by a shadow's gap, much lighter in weight): then the beads have one colour.
 
     Every other component joins a core only when it is that colour's own shading or
     highlight: its chromaticity is the core's (and nearer to it than to the other core) and
@@ -552,35 +555,24 @@ def _label_components(means, covs, weights, colors, x=None):
     (a highlight). Darker ones (shadowed beads behind, voids) and ones between two bead
     colours of the same chromaticity (e.g. a grey between black and white beads) are neither.
     """
-    groups = _cores(means, covs, weights)
-
-    def stats(g):
-        w = weights[g] / weights[g].sum()
-        m = (w[:, None] * means[g]).sum(axis=0)
-        c = sum(wi * (covs[k] + np.outer(means[k] - m, means[k] - m)) for wi, k in zip(w, g))
-        return m, c
-
-    # the heaviest cloud is one bead colour; lighter clouds of its hue and brightness (its
-    # shading split over several clouds) join it; the next different cloud is the other colour
-    first, second = list(groups[0]), None
-    for g in groups[1:]:
-        m1, c1 = stats(first)
-        m, c = stats(g)
-        if (_chroma_distance(m, c, m1, c1) < CHROMA_DISTINCT
-                and abs(m[2] - m1[2]) < SHADOW_GAP[0]):
-            first += list(g)
-        elif second is None:
-            second = list(g)
-    if second is None:
-        return _single_colour(means, covs, weights, first, colors)
-    cores = [first, second]
-    core_stats = [stats(first), stats(second)]
+    order = [int(k) for k in np.argsort(-weights)]
+    k1 = order[0]
+    k2 = None
+    for k in order[1:]:
+        same_hue = _chroma_distance(means[k], covs[k], means[k1], covs[k1]) < CHROMA_DISTINCT
+        if not same_hue or abs(means[k][2] - means[k1][2]) >= SHADOW_GAP[0]:
+            k2 = k
+            break
+    if k2 is None:
+        return _single_colour(means, covs, weights, [k1], colors)
+    cores = [[k1], [k2]]
+    core_stats = [(means[k1], covs[k1]), (means[k2], covs[k2])]
     (m1, c1), (m2, c2) = core_stats
     distinct = _chroma_distance(m1, c1, m2, c2) >= CHROMA_DISTINCT
     gap = m1[2] - m2[2]
     if (not distinct and SHADOW_GAP[0] <= gap <= SHADOW_GAP[1]
-            and weights[cores[1]].sum() < SHADOW_WEIGHT * weights[cores[0]].sum()):
-        return _single_colour(means, covs, weights, cores[0], colors)
+            and weights[k2] < SHADOW_WEIGHT * weights[k1]):
+        return _single_colour(means, covs, weights, [k1], colors)
     classes = np.zeros(means.shape[0], dtype=np.int64)
     classes[cores[0]] = 1
     classes[cores[1]] = 2
