@@ -23,9 +23,9 @@ defaults (90 deg/s, r <= 2 cm: 0.05 m s^-2 against 9.81). These frame forces are
 :meth:`Protocol.frame_acceleration_ratio` says how small they are for a given tube.
 
 Cameras: two fixed cameras look at the same tube wall from the lab, one photographs after every
-right-leaning rock (side ``"right"``), the other after every left-leaning rock (``"left"``). Unturned,
-the wall ``y = -side/2`` faces them (:data:`FACING_WALL_UNTURNED`); after an odd number of turns it is
-``y = +side/2``.
+right-leaning rock (side ``"right"``), the other after every left-leaning rock (``"left"``).
+Unturned, the wall ``y = -side/2`` faces them (:data:`FACING_WALL_UNTURNED`); after an odd number
+of turns it is ``y = +side/2``.
 
 Sequence of one trial (``rocks`` rocks, right-leaning first, as in the paper's Sec. IV)::
 
@@ -155,7 +155,7 @@ class Protocol:
         return cls(rock_angle=rock_angle_deg * DEG, tilt_angle=tilt_angle_deg * DEG, **kwargs)
 
     def frame_acceleration_ratio(self, radius: float) -> float:
-        """Centripetal acceleration of the turn over |g|, ``omega^2 r / g`` [-], at ``radius`` [m]."""
+        """Centripetal acceleration of the turn over |g|, ``omega^2 r / g`` [-], at radius [m]."""
         return self.turn_rate ** 2 * radius / self.gravity
 
     def is_settled(self, kinetic_energy_per_mass: float, time_since_ramp: float) -> bool:
@@ -212,14 +212,14 @@ class Phase:
     facing_wall: int
 
     def angles(self, t):
-        """Tilt and turn angles [rad] at time t [s] since the phase started (held after the ramp)."""
+        """Tilt and turn angles [rad] at time t [s] after the phase started (held after the ramp)."""
         s = 1.0 if self.duration == 0.0 else np.clip(np.asarray(t, float) / self.duration,
                                                       0.0, 1.0)
         return (self.tilt_start + s * (self.tilt_end - self.tilt_start),
                 self.turn_start + s * (self.turn_end - self.turn_start))
 
     def gravity(self, t, magnitude=STANDARD_GRAVITY):
-        """Gravity in the tube frame at time t [s] since the phase started [m s^-2], shape (..., 3)."""
+        """Gravity in the tube frame at time t [s] after the phase started [m s^-2], (..., 3)."""
         tilt, turn = self.angles(t)
         return gravity_vector(tilt, turn, magnitude)
 

@@ -10,7 +10,8 @@ along ``+z`` after a turn (``s = +1``): ``v = side/2 + s z``. A bead's depth beh
 The beads whose surface comes within ``Camera.depth_of_field`` of the wall (the layer touching it)
 are drawn in full light; beads further back (up to ``Camera.behind_depth``) show through the
 gaps, shadowed by ``Camera.behind_gain``, and are labelled "neither" (0), as in rockrotate's
-test painter (or, with ``label_behind=True``, with their colour). The nearest visible surface wins each pixel (z-buffer).
+test painter (or, with ``label_behind=True``, with their colour). The nearest visible surface
+wins each pixel (z-buffer).
 Interior pixels with no bead show the void colour (label 0), the rest the background.
 
 Every photograph carries its exact truth: the label image (0 none, 1 A, 2 B) in the tube frame

@@ -75,7 +75,8 @@ def test_phases_are_continuous_in_gravity_and_ramps_take_rate_time():
     assert turn.duration == pytest.approx(math.pi / protocol.turn_rate, rel=1e-14)
     # Second rock ramps from +60 deg (the tilt) through level to -30 deg.
     second = [p for p in phases if p.kind == "rock"][1]
-    assert second.tilt_start == pytest.approx(60 * DEG) and second.tilt_end == pytest.approx(-30 * DEG)
+    assert second.tilt_start == pytest.approx(60 * DEG)
+    assert second.tilt_end == pytest.approx(-30 * DEG)
     assert second.duration == pytest.approx(90 * DEG / protocol.tilt_rate, rel=1e-14)
 
 

@@ -28,7 +28,8 @@ def brute_force_labels(positions, radii, species, *, length, side, facing_wall, 
     visible = depth - radii * scale <= depth_of_field * scale
     u = (positions[:, 0] - 0.5 * length) * scale + 0.5 * width
     v = facing_wall * positions[:, 2] * scale + 0.5 * height
-    rho2 = (rows[None, :, None] - v[:, None, None]) ** 2 + (cols[None, None, :] - u[:, None, None]) ** 2
+    rho2 = ((rows[None, :, None] - v[:, None, None]) ** 2
+            + (cols[None, None, :] - u[:, None, None]) ** 2)
     r2 = (radii * scale)[:, None, None] ** 2
     front = np.where((rho2 < r2) & visible[:, None, None],
                      depth[:, None, None] - np.sqrt(np.maximum(r2 - rho2, 0)), np.inf)
