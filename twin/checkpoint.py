@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -56,13 +56,16 @@ def _box(d: dict) -> Box:
                walls=walls)
 
 
-def load_checkpoint(path, *, gravity=None, checkpoint_dir=None):
+def load_checkpoint(path, *, gravity=None, checkpoint_dir=None, threads=None):
     """Rebuild the Simulation saved at ``path`` exactly as it was.
 
     Parameters
     ----------
     gravity : optional
         Required if the run used a callable g(t); otherwise overrides the saved one.
+    threads : int, optional
+        Continue with another thread count (the trajectory is then no longer bitwise
+        the one of the original thread count).
     """
     from .engine import Simulation
     try:
@@ -86,14 +89,21 @@ def load_checkpoint(path, *, gravity=None, checkpoint_dir=None):
             raise SimulationError(f"{path}: the run used a gravity callable; pass gravity=...")
     state = ParticleState(**{name: np.ascontiguousarray(arrays[f"state_{name}"])
                              for name in ParticleState.__dataclass_fields__})
+    integration = Integration(**config["integration"])
+    same_threads = threads is None or threads == integration.threads
+    if not same_threads:
+        integration = replace(integration, threads=threads)
     sim = Simulation.__new__(Simulation)
     sim._configure(state, [Material(**m) for m in config["materials"]], _box(config["box"]),
-                   Integration(**config["integration"]), config["skin"], gravity,
-                   checkpoint_dir)
+                   integration, config["skin"], gravity, checkpoint_dir)
     sim._nbr_start[:] = arrays["engine_nbr_start"]
     sim._nbr_list = np.ascontiguousarray(arrays["engine_nbr_list"])
     sim._nbr_slot = np.ascontiguousarray(arrays["engine_nbr_slot"])
-    sim._chunk_bounds[:] = arrays["engine_chunk_bounds"]
+    if same_threads:
+        sim._chunk_bounds[:] = arrays["engine_chunk_bounds"]
+    else:
+        from .kernels.cells import balance_chunks
+        balance_chunks(sim._nbr_start, sim._chunk_bounds)
     sim._xref[:] = arrays["engine_xref"]
     sim.step, sim.n_rebuilds = (int(v) for v in arrays["engine_counters"])
     sim.time = float(arrays["engine_time"][0])

@@ -268,6 +268,7 @@ class Simulation:
                          np.zeros((n, kk), np.int64), np.zeros((n, kk, 3)),
                          np.zeros((n, ww, 3)))
         self._inverse = np.zeros(n, np.int64)
+        self._k = self._kernels()
 
     def _setup_forces(self):
         """Build the list and F(0), T(0) without touching the contact histories."""
@@ -284,6 +285,16 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     def _set_threads(self):
         numba.set_num_threads(min(self.integration.threads, numba.config.NUMBA_NUM_THREADS))
+
+    def _kernels(self):
+        """The threaded kernels, or their serial twins for one thread (same results, no
+        thread-pool overhead)."""
+        serial = self.integration.threads == 1
+        pick = (lambda module, name: getattr(module, name + "_serial" if serial else name))
+        return {name: pick(module, name) for module, names in (
+            (_cells, ("count_neighbours", "fill_neighbours", "attach_history")),
+            (_contact, ("pair_forces",)), (_integrate, ("kick_drift", "finish_step")))
+            for name in names}
 
     def _rebuild(self):
         st = self.state
@@ -307,14 +318,14 @@ class Simulation:
                          self._cell_count, self._cell_start, self._cell_beads)
         args = (st.positions, st.radii, st.inv_mass, self._cell_of, self._cell_start,
                 self._cell_beads, self._ncell, self._len, self._periodic, self.skin)
-        _cells.count_neighbours(*args, self._counts)
+        self._k["count_neighbours"](*args, self._counts)
         total = _cells.prefix_sum(self._counts, self._nbr_start)
         if total > self._nbr_list.size:
             self._nbr_list = np.zeros(int(total * 1.3) + 16, np.int64)
             self._nbr_slot = np.full(self._nbr_list.size, -1, np.int64)
-        _cells.fill_neighbours(*args, self._nbr_start, self._nbr_list)
-        _cells.attach_history(self._nbr_start, self._nbr_list, st.partner, st.shear,
-                              self._nbr_slot)
+        self._k["fill_neighbours"](*args, self._nbr_start, self._nbr_list)
+        self._k["attach_history"](self._nbr_start, self._nbr_list, st.partner, st.shear,
+                                  self._nbr_slot)
         _cells.balance_chunks(self._nbr_start, self._chunk_bounds)
         self._xref[:] = st.positions
         self.n_rebuilds += 1
@@ -323,7 +334,7 @@ class Simulation:
         st = self.state
         integ = self.integration
         ystar, gstar, beta, mu, mur = self._pair
-        _contact.pair_forces(
+        self._k["pair_forces"](
             st.positions, st.velocities, st.angular_velocities, st.radii, st.mass, st.inv_mass,
             st.species, self._nbr_start, self._nbr_list, self._nbr_slot, self._chunk_bounds,
             st.partner, st.shear, self._len, self._periodic, ystar, gstar, beta, mu, mur,
@@ -331,7 +342,7 @@ class Simulation:
             self._status)
         self._check("pair")
         wy, wg, wb, wm, wr = self._wall
-        _integrate.finish_step(
+        self._k["finish_step"](
             dt, g, self._fbuf, self._tbuf, st.positions, st.velocities, st.angular_velocities,
             st.forces, st.torques, st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species,
             self._wall_axis, self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
@@ -353,11 +364,11 @@ class Simulation:
         st = self.state
         dt = self.integration.dt
         half_skin_sq = (0.5 * self.skin) ** 2
+        kick_drift = self._k["kick_drift"]
         for _ in range(int(steps)):
-            _integrate.kick_drift(dt, st.positions, st.velocities, st.angular_velocities,
-                                  st.forces, st.torques, st.inv_mass, st.inv_inertia,
-                                  self._xref, self._lo, self._hi, self._periodic, self._disp,
-                                  self._status)
+            kick_drift(dt, st.positions, st.velocities, st.angular_velocities, st.forces,
+                       st.torques, st.inv_mass, st.inv_inertia, self._xref, self._lo, self._hi,
+                       self._periodic, self._disp, self._status)
             self._check("drift")
             if self._disp.max() > half_skin_sq:
                 self._rebuild()
@@ -494,10 +505,13 @@ class Simulation:
         return save_checkpoint(self, path)
 
     @classmethod
-    def load_checkpoint(cls, path, *, gravity=None, checkpoint_dir=None) -> "Simulation":
-        """Resume from a checkpoint; pass ``gravity`` if the run used a callable."""
+    def load_checkpoint(cls, path, *, gravity=None, checkpoint_dir=None,
+                        threads=None) -> "Simulation":
+        """Resume from a checkpoint; pass ``gravity`` if the run used a callable
+        (``threads`` continues with another thread count, no longer bitwise)."""
         from .checkpoint import load_checkpoint
-        return load_checkpoint(path, gravity=gravity, checkpoint_dir=checkpoint_dir)
+        return load_checkpoint(path, gravity=gravity, checkpoint_dir=checkpoint_dir,
+                               threads=threads)
 
     def engine_arrays(self) -> dict[str, np.ndarray]:
         """Engine-side arrays a bitwise resume needs (neighbour list, buffers, counters)."""

@@ -153,3 +153,22 @@ def test_frozen_beads_never_move_and_hold_the_pile(make_pile):
     np.testing.assert_array_equal(sim.positions[:9], floor)
     assert sim.positions[9, 2] == pytest.approx(2 * R, abs=5e-6)  # resting on bead 4
     assert sim.frozen.sum() == 9
+
+
+def test_lammps_dump_and_vtk_round_trip(make_pile, tmp_path):
+    from twin.output import DumpWriter, write_dump, write_vtk
+    sim = make_pile(30).simulation()
+    with DumpWriter(tmp_path / "traj.dump") as writer:
+        sim.run(20, callback=writer, every=10)
+    text = (tmp_path / "traj.dump").read_text()
+    assert text.count("ITEM: TIMESTEP") == 2 and "ITEM: BOX BOUNDS ff ff ff" in text
+    path = write_dump(tmp_path / "one.dump", sim)
+    lines = path.read_text().splitlines()
+    assert lines[8] == "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz radius"
+    table = np.array([[float(v) for v in line.split()] for line in lines[9:]])
+    # %.15g keeps 15 significant digits: positions to 1e-15 relative
+    np.testing.assert_allclose(table[:, 2:5], sim.positions, rtol=1e-14)
+    np.testing.assert_array_equal(table[:, 1], sim.species + 1)
+    vtk = write_vtk(tmp_path / "beads.vtk", sim).read_text()
+    assert vtk.startswith("# vtk DataFile Version 3.0") and f"POINTS {sim.n} double" in vtk
+    assert "SCALARS radius double 1" in vtk and "VECTORS velocity double" in vtk

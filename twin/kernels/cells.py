@@ -126,11 +126,29 @@ def count_neighbours(positions, radii, inv_mass, cell_of, cell_start, cell_beads
                                    cell_start, cell_beads, ncell, box_len, periodic, skin)
 
 
+@njit(**JIT)
+def count_neighbours_serial(positions, radii, inv_mass, cell_of, cell_start, cell_beads,
+                            ncell, box_len, periodic, skin, counts):
+    """:func:`count_neighbours` without threads."""
+    for i in range(positions.shape[0]):
+        counts[i] = _neighbour_row(i, False, counts, 0, positions, radii, inv_mass, cell_of,
+                                   cell_start, cell_beads, ncell, box_len, periodic, skin)
+
+
 @njit(**JIT_PARALLEL)
 def fill_neighbours(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
                     box_len, periodic, skin, nbr_start, nbr_list):
     """Write row i's neighbours into nbr_list[nbr_start[i]:nbr_start[i+1]]."""
     for i in prange(positions.shape[0]):
+        _neighbour_row(i, True, nbr_list, nbr_start[i], positions, radii, inv_mass, cell_of,
+                       cell_start, cell_beads, ncell, box_len, periodic, skin)
+
+
+@njit(**JIT)
+def fill_neighbours_serial(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
+                           box_len, periodic, skin, nbr_start, nbr_list):
+    """:func:`fill_neighbours` without threads."""
+    for i in range(positions.shape[0]):
         _neighbour_row(i, True, nbr_list, nbr_start[i], positions, radii, inv_mass, cell_of,
                        cell_start, cell_beads, ncell, box_len, periodic, skin)
 
@@ -161,30 +179,40 @@ def balance_chunks(nbr_start, chunk_bounds):
     chunk_bounds[n_chunks] = n
 
 
+@njit(**JIT_INLINE)
+def _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot):
+    for e in range(nbr_start[i], nbr_start[i + 1]):
+        nbr_slot[e] = -1
+    for k in range(partner.shape[1]):
+        j = partner[i, k]
+        if j < 0:
+            continue
+        found = False
+        for e in range(nbr_start[i], nbr_start[i + 1]):
+            if nbr_list[e] == j:
+                nbr_slot[e] = k
+                found = True
+                break
+        if not found:
+            partner[i, k] = -1
+            shear[i, k, 0] = 0.0
+            shear[i, k, 1] = 0.0
+            shear[i, k, 2] = 0.0
+
+
 @njit(**JIT_PARALLEL)
 def attach_history(nbr_start, nbr_list, partner, shear, nbr_slot):
     """Point each list entry at its history slot (-1 if none) and free the slots of pairs
     that left the list (they cannot be in contact: the skin is larger than one step)."""
-    n = nbr_start.shape[0] - 1
-    k_max = partner.shape[1]
-    for i in prange(n):
-        for e in range(nbr_start[i], nbr_start[i + 1]):
-            nbr_slot[e] = -1
-        for k in range(k_max):
-            j = partner[i, k]
-            if j < 0:
-                continue
-            found = False
-            for e in range(nbr_start[i], nbr_start[i + 1]):
-                if nbr_list[e] == j:
-                    nbr_slot[e] = k
-                    found = True
-                    break
-            if not found:
-                partner[i, k] = -1
-                shear[i, k, 0] = 0.0
-                shear[i, k, 1] = 0.0
-                shear[i, k, 2] = 0.0
+    for i in prange(nbr_start.shape[0] - 1):
+        _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot)
+
+
+@njit(**JIT)
+def attach_history_serial(nbr_start, nbr_list, partner, shear, nbr_slot):
+    """:func:`attach_history` without threads."""
+    for i in range(nbr_start.shape[0] - 1):
+        _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot)
 
 
 @njit(**JIT)

@@ -223,6 +223,22 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
         tbuf[i, 2] += tiz
 
 
+@njit(**JIT_INLINE)
+def _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
+                nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic, ystar,
+                gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf, tbuf, status):
+    fb = fbuf[c]
+    tb = tbuf[c]
+    for i in range(positions.shape[0]):
+        for a in range(3):
+            fb[i, a] = 0.0
+            tb[i, a] = 0.0
+    _pair_rows(chunk_bounds[c], chunk_bounds[c + 1], positions, velocities, omegas, radii,
+               mass, inv_mass, species, nbr_start, nbr_list, nbr_slot, partner, shear,
+               box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
+               max_overlap_fraction, fb, tb, status[c])
+
+
 @njit(**JIT_PARALLEL)
 def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
                 nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
@@ -235,16 +251,21 @@ def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
     result depends on the chunk count only. status (C, 3) int64: first trouble per chunk.
     Tables ystar, gstar, beta, mu, mu_roll are (S, S); periodic (3,) bool; box_len (3,) [m].
     """
-    n_chunks = chunk_bounds.shape[0] - 1
-    n = positions.shape[0]
-    for c in prange(n_chunks):
-        fb = fbuf[c]
-        tb = tbuf[c]
-        for i in range(n):
-            for a in range(3):
-                fb[i, a] = 0.0
-                tb[i, a] = 0.0
-        _pair_rows(chunk_bounds[c], chunk_bounds[c + 1], positions, velocities, omegas, radii,
-                   mass, inv_mass, species, nbr_start, nbr_list, nbr_slot, partner, shear,
-                   box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
-                   max_overlap_fraction, fb, tb, status[c])
+    for c in prange(chunk_bounds.shape[0] - 1):
+        _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
+                    nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
+                    periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
+                    fbuf, tbuf, status)
+
+
+@njit(**JIT)
+def pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species,
+                       nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
+                       periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
+                       max_overlap_fraction, fbuf, tbuf, status):
+    """:func:`pair_forces` without threads (same chunks, same result bit for bit)."""
+    for c in range(chunk_bounds.shape[0] - 1):
+        _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
+                    nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
+                    periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
+                    fbuf, tbuf, status)

@@ -32,64 +32,134 @@ def _chunk(c, n_chunks, n):
     return (n * c) // n_chunks, (n * (c + 1)) // n_chunks
 
 
-@njit(**JIT_PARALLEL)
-def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
-               xref, lo, hi, periodic, max_disp_sq, status):
-    """Half kick and drift in place; max_disp_sq[c] = largest |x - xref|^2 [m^2] of chunk c.
-
-    status (C, 3) int64 per chunk: (NON_FINITE, row, 0) or (OUTSIDE, row, axis) for the
-    first bad bead (a bead centre outside [lo, hi] on a non-periodic axis).
-    """
+@njit(**JIT_INLINE)
+def _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
+                      inv_inertia, xref, lo, hi, periodic, max_disp_sq, status):
     n = positions.shape[0]
     n_chunks = max_disp_sq.shape[0]
     half = 0.5 * dt
     check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
     lox, loy, loz = lo[0], lo[1], lo[2]
     hix, hiy, hiz = hi[0], hi[1], hi[2]
-    for c in prange(n_chunks):
-        start, stop = _chunk(c, n_chunks, n)
-        worst = 0.0
-        bad, bad_code, bad_axis = -1, OK, 0
-        for i in range(start, stop):
-            im = inv_mass[i]
-            ii = inv_inertia[i]
-            vx = velocities[i, 0] + half * forces[i, 0] * im
-            vy = velocities[i, 1] + half * forces[i, 1] * im
-            vz = velocities[i, 2] + half * forces[i, 2] * im
-            velocities[i, 0] = vx
-            velocities[i, 1] = vy
-            velocities[i, 2] = vz
-            omegas[i, 0] += half * torques[i, 0] * ii
-            omegas[i, 1] += half * torques[i, 1] * ii
-            omegas[i, 2] += half * torques[i, 2] * ii
-            x = positions[i, 0] + dt * vx
-            y = positions[i, 1] + dt * vy
-            z = positions[i, 2] + dt * vz
-            positions[i, 0] = x
-            positions[i, 1] = y
-            positions[i, 2] = z
-            dx = x - xref[i, 0]
-            dy = y - xref[i, 1]
-            dz = z - xref[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 > worst:
-                worst = d2
-            if bad < 0:
-                if not math.isfinite(x):
-                    bad, bad_code, bad_axis = i, NON_FINITE, 0
-                elif not math.isfinite(y):
-                    bad, bad_code, bad_axis = i, NON_FINITE, 1
-                elif not math.isfinite(z):
-                    bad, bad_code, bad_axis = i, NON_FINITE, 2
-                elif check_x and (x < lox or x > hix):
-                    bad, bad_code, bad_axis = i, OUTSIDE, 0
-                elif check_y and (y < loy or y > hiy):
-                    bad, bad_code, bad_axis = i, OUTSIDE, 1
-                elif check_z and (z < loz or z > hiz):
-                    bad, bad_code, bad_axis = i, OUTSIDE, 2
-        max_disp_sq[c] = worst
-        if bad >= 0 and status[c, 0] == OK:
-            status[c, 0], status[c, 1], status[c, 2] = bad_code, bad, bad_axis
+    start, stop = _chunk(c, n_chunks, n)
+    worst = 0.0
+    bad, bad_code, bad_axis = -1, OK, 0
+    for i in range(start, stop):
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        vx = velocities[i, 0] + half * forces[i, 0] * im
+        vy = velocities[i, 1] + half * forces[i, 1] * im
+        vz = velocities[i, 2] + half * forces[i, 2] * im
+        velocities[i, 0] = vx
+        velocities[i, 1] = vy
+        velocities[i, 2] = vz
+        omegas[i, 0] += half * torques[i, 0] * ii
+        omegas[i, 1] += half * torques[i, 1] * ii
+        omegas[i, 2] += half * torques[i, 2] * ii
+        x = positions[i, 0] + dt * vx
+        y = positions[i, 1] + dt * vy
+        z = positions[i, 2] + dt * vz
+        positions[i, 0] = x
+        positions[i, 1] = y
+        positions[i, 2] = z
+        dx = x - xref[i, 0]
+        dy = y - xref[i, 1]
+        dz = z - xref[i, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > worst:
+            worst = d2
+        if bad < 0:
+            if not math.isfinite(x):
+                bad, bad_code, bad_axis = i, NON_FINITE, 0
+            elif not math.isfinite(y):
+                bad, bad_code, bad_axis = i, NON_FINITE, 1
+            elif not math.isfinite(z):
+                bad, bad_code, bad_axis = i, NON_FINITE, 2
+            elif check_x and (x < lox or x > hix):
+                bad, bad_code, bad_axis = i, OUTSIDE, 0
+            elif check_y and (y < loy or y > hiy):
+                bad, bad_code, bad_axis = i, OUTSIDE, 1
+            elif check_z and (z < loz or z > hiz):
+                bad, bad_code, bad_axis = i, OUTSIDE, 2
+    max_disp_sq[c] = worst
+    if bad >= 0 and status[c, 0] == OK:
+        status[c, 0], status[c, 1], status[c, 2] = bad_code, bad, bad_axis
+
+
+@njit(**JIT_PARALLEL)
+def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
+               xref, lo, hi, periodic, max_disp_sq, status):
+    """Half kick and drift in place; max_disp_sq[c] = largest |x - xref|^2 [m^2] of chunk c.
+
+    status (C, 3) int64 per chunk: (NON_FINITE, row, axis) or (OUTSIDE, row, axis) for the
+    first bad bead (a bead centre outside [lo, hi] on a non-periodic axis).
+    """
+    for c in prange(max_disp_sq.shape[0]):
+        _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
+                          inv_inertia, xref, lo, hi, periodic, max_disp_sq, status)
+
+
+@njit(**JIT)
+def kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass,
+                      inv_inertia, xref, lo, hi, periodic, max_disp_sq, status):
+    """:func:`kick_drift` without threads."""
+    for c in range(max_disp_sq.shape[0]):
+        _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
+                          inv_inertia, xref, lo, hi, periodic, max_disp_sq, status)
+
+
+@njit(**JIT_INLINE)
+def _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
+                  radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+                  wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
+                  max_overlap_fraction, wall_shear, status):
+    n = positions.shape[0]
+    n_buf = fbuf.shape[0]
+    n_chunks = status.shape[0]
+    half = 0.5 * dt
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    start, stop = _chunk(c, n_chunks, n)
+    for i in range(start, stop):
+        fx = fy = fz = tx = ty = tz = 0.0
+        for b in range(n_buf):
+            fx += fbuf[b, i, 0]
+            fy += fbuf[b, i, 1]
+            fz += fbuf[b, i, 2]
+            tx += tbuf[b, i, 0]
+            ty += tbuf[b, i, 1]
+            tz += tbuf[b, i, 2]
+        im = inv_mass[i]
+        if im != 0.0:
+            wx, wy, wz, wtx, wty, wtz = bead_wall_forces(
+                i, positions, velocities, omegas, radii, mass, species, wall_axis,
+                wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status[c])
+            m = mass[i]
+            fx += wx + m * gx
+            fy += wy + m * gy
+            fz += wz + m * gz
+            tx += wtx
+            ty += wty
+            tz += wtz
+        forces[i, 0] = fx
+        forces[i, 1] = fy
+        forces[i, 2] = fz
+        torques[i, 0] = tx
+        torques[i, 1] = ty
+        torques[i, 2] = tz
+        ii = inv_inertia[i]
+        velocities[i, 0] += half * fx * im
+        velocities[i, 1] += half * fy * im
+        velocities[i, 2] += half * fz * im
+        omegas[i, 0] += half * tx * ii
+        omegas[i, 1] += half * ty * ii
+        omegas[i, 2] += half * tz * ii
+        if status[c, 0] == 0:
+            for a in range(3):
+                if not (math.isfinite(velocities[i, a]) and math.isfinite(omegas[i, a])):
+                    status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
+                    break
+
 
 
 @njit(**JIT_PARALLEL)
@@ -102,53 +172,24 @@ def finish_step(dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, 
     gravity (3,) [m/s^2]; fbuf, tbuf (C, N, 3) per-chunk pair forces [N] / torques [N m];
     status (C, 3) as in :func:`kick_drift` plus OVERLAP from the walls.
     """
-    n = positions.shape[0]
-    n_buf = fbuf.shape[0]
-    n_chunks = status.shape[0]
-    half = 0.5 * dt
-    gx, gy, gz = gravity[0], gravity[1], gravity[2]
-    for c in prange(n_chunks):
-        start, stop = _chunk(c, n_chunks, n)
-        for i in range(start, stop):
-            fx = fy = fz = tx = ty = tz = 0.0
-            for b in range(n_buf):
-                fx += fbuf[b, i, 0]
-                fy += fbuf[b, i, 1]
-                fz += fbuf[b, i, 2]
-                tx += tbuf[b, i, 0]
-                ty += tbuf[b, i, 1]
-                tz += tbuf[b, i, 2]
-            im = inv_mass[i]
-            if im != 0.0:
-                wx, wy, wz, wtx, wty, wtz = bead_wall_forces(
-                    i, positions, velocities, omegas, radii, mass, species, wall_axis,
-                    wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                    wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status[c])
-                m = mass[i]
-                fx += wx + m * gx
-                fy += wy + m * gy
-                fz += wz + m * gz
-                tx += wtx
-                ty += wty
-                tz += wtz
-            forces[i, 0] = fx
-            forces[i, 1] = fy
-            forces[i, 2] = fz
-            torques[i, 0] = tx
-            torques[i, 1] = ty
-            torques[i, 2] = tz
-            ii = inv_inertia[i]
-            velocities[i, 0] += half * fx * im
-            velocities[i, 1] += half * fy * im
-            velocities[i, 2] += half * fz * im
-            omegas[i, 0] += half * tx * ii
-            omegas[i, 1] += half * ty * ii
-            omegas[i, 2] += half * tz * ii
-            if status[c, 0] == 0:
-                for a in range(3):
-                    if not (math.isfinite(velocities[i, a]) and math.isfinite(omegas[i, a])):
-                        status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
-                        break
+    for c in prange(status.shape[0]):
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
+                      radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+                      wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
+                      clip, max_overlap_fraction, wall_shear, status)
+
+
+@njit(**JIT)
+def finish_step_serial(dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces,
+                       torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                       wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                       wall_mu_roll, clip, max_overlap_fraction, wall_shear, status):
+    """:func:`finish_step` without threads."""
+    for c in range(status.shape[0]):
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
+                      radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+                      wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
+                      clip, max_overlap_fraction, wall_shear, status)
 
 
 @njit(**JIT)
