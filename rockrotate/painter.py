@@ -586,45 +586,36 @@ def _relax(rng, xy, radius, length, height, sweeps):
     radius remains; the z-buffer then shows the nearer surface, as for a bead a hair
     behind its neighbour.
     """
-    xy = xy.copy()
     n = xy.shape[0]
-    lo = radius[:, None]
-    hi = np.stack([length - radius, height - radius], axis=1)
-    np.clip(xy, lo, hi, out=xy)
+    x = np.clip(xy[:, 0], radius, length - radius)
+    y = np.clip(xy[:, 1], radius, height - radius)
     skin = float(radius.min())
     cutoff = 2.0 * float(radius.max()) + skin
     tol = 0.02 * float(radius.min())
-    ref = xy.copy()
-    pi = pj = None
+    pi = None
     for _ in range(sweeps):
-        if pi is None or np.max(np.abs(xy - ref)) > 0.5 * skin:
-            pi, pj = _pairs(xy, cutoff, length, height)
-            ref = xy.copy()
+        if pi is None or max(np.abs(x - x_ref).max(), np.abs(y - y_ref).max()) > 0.5 * skin:
+            pi, pj = _pairs(np.stack([x, y], axis=1), cutoff, length, height)
+            x_ref, y_ref = x.copy(), y.copy()
             contact = 2.0 * np.sqrt(radius[pi] * radius[pj])
             share_i = radius[pj] ** 2 / (radius[pi] ** 2 + radius[pj] ** 2)
-        d = xy[pj] - xy[pi]
-        dist = np.sqrt((d ** 2).sum(axis=1))
+        dx, dy = x[pj] - x[pi], y[pj] - y[pi]
+        dist = np.hypot(dx, dy)
         overlap = contact - dist
-        hit = overlap > tol
-        if not np.any(hit):
+        if pi.size == 0 or overlap.max() <= tol:
             break
-        dh = d[hit]
-        disth = dist[hit]
-        zero = disth < 1e-9
-        if np.any(zero):
+        zero = dist < 1e-9
+        if np.any(zero):                      # coincident centres: a random direction
             angle = rng.random(int(zero.sum())) * 2 * np.pi
-            dh[zero] = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-            disth[zero] = 1.0
-        unit = dh / disth[:, None]
-        push = _STEP * overlap[hit]
-        si = share_i[hit]
-        move_i = -(push * si)[:, None] * unit
-        move_j = (push * (1.0 - si))[:, None] * unit
-        ih, jh = pi[hit], pj[hit]
-        for axis in (0, 1):
-            xy[:, axis] += (np.bincount(ih, weights=move_i[:, axis], minlength=n)
-                            + np.bincount(jh, weights=move_j[:, axis], minlength=n))
-        np.clip(xy, lo, hi, out=xy)
+            dx[zero], dy[zero], dist[zero] = np.cos(angle), np.sin(angle), 1.0
+        push = np.where(overlap > tol, overlap, 0.0) * (_STEP / dist)
+        push_i = push * share_i               # the lighter (smaller) bead moves more
+        push_j = push - push_i
+        x += np.bincount(pj, push_j * dx, n) - np.bincount(pi, push_i * dx, n)
+        y += np.bincount(pj, push_j * dy, n) - np.bincount(pi, push_i * dy, n)
+        np.clip(x, radius, length - radius, out=x)
+        np.clip(y, radius, height - radius, out=y)
+    xy = np.stack([x, y], axis=1)
     return xy
 
 
