@@ -114,7 +114,7 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
 
 @njit(**JIT_PARALLEL)
 def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
-              shade_floor, lut):
+              shade_floor, core_means, core_precision, bright, lut):
     """Fill ``lut`` (nu, nu, nw) with a label per bin of ``(u1, u2, w)``.
 
     When ``shade_floor[0]`` is finite (two distinct hues), the bin takes the colour, A or B,
@@ -138,6 +138,9 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
         ``u_lo, u_scale, w_lo, w_scale``; bin centres are ``lo + (k + .5) / scale``.
     shade_floor : (3,) float64
         ``[flag, floor_a, floor_b]``: flag finite selects the two-hue rule.
+    core_means : (2, 2) float64, core_precision : (2, 2) float64, bright : float
+        Two-hue rule: bins with ``w <= bright`` take the hue of the nearer core (A first) in
+        the pooled metric; brighter bins (highlights) the more probable colour.
     lut : (nu, nu, nw) uint8
         Output.
     """
@@ -147,7 +150,8 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
     for a in prange(nu):
         x0 = u_lo + (a + 0.5) / u_scale
         mass = np.zeros(3)
-        side = 1
+        side_core = 1
+        side_bright = 1
         for b in range(nu):
             x1 = u_lo + (b + 0.5) / u_scale
             for c in range(nw):
@@ -202,7 +206,16 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                                 ma += math.exp(log_norms_u[k] - 0.5 * m - top)
                             else:
                                 mb += math.exp(log_norms_u[k] - 0.5 * m - top)
-                        side = 1 if ma >= mb else 2
+                        side_bright = 1 if ma >= mb else 2
+                        e0 = x0 - core_means[0, 0]
+                        e1 = x1 - core_means[0, 1]
+                        f0 = x0 - core_means[1, 0]
+                        f1 = x1 - core_means[1, 1]
+                        cp = core_precision
+                        da = cp[0, 0] * e0 * e0 + cp[1, 1] * e1 * e1 + 2.0 * cp[0, 1] * e0 * e1
+                        db = cp[0, 0] * f0 * f0 + cp[1, 1] * f1 * f1 + 2.0 * cp[0, 1] * f0 * f1
+                        side_core = 1 if da <= db else 2
+                    side = side_core if x2 <= bright else side_bright
                     label = side if x2 >= shade_floor[side] else 0
                 else:
                     label = 0

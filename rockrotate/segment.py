@@ -130,6 +130,10 @@ class ColourModel:
         For two distinct hues: the log brightness below which a pixel of A's (B's) hue is
         neither (a shadowed bead behind, a void). None: hues too alike, each pixel takes the
         most probable class.
+    cores : (int, int) or None
+        Components at the heart of A and B (two distinct hues): pixels no brighter than the
+        cores take the hue of the nearer core (a linear rule that splits a blended edge pixel
+        evenly), brighter ones (highlights) that of the more probable colour.
     """
 
     means: tuple
@@ -140,6 +144,7 @@ class ColourModel:
     colour_b: str = "#0000ff"
     pinned: bool = False
     shade_floor: tuple | None = None
+    cores: tuple | None = None
     _arrays: dict = field(default=None, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self):
@@ -191,7 +196,8 @@ class ColourModel:
                     covariances=[[list(r) for r in c] for c in self.covariances],
                     weights=list(self.weights), classes=list(self.classes),
                     colour_a=self.colour_a, colour_b=self.colour_b, pinned=bool(self.pinned),
-                    shade_floor=None if self.shade_floor is None else list(self.shade_floor))
+                    shade_floor=None if self.shade_floor is None else list(self.shade_floor),
+                    cores=None if self.cores is None else [int(k) for k in self.cores])
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "colour model") -> "ColourModel":
@@ -208,7 +214,9 @@ class ColourModel:
                        colour_b=str(data.get("colour_b", "#0000ff")),
                        pinned=bool(data.get("pinned", False)),
                        shade_floor=None if data.get("shade_floor") is None else tuple(
-                           float(v) for v in data["shade_floor"]))
+                           float(v) for v in data["shade_floor"]),
+                       cores=None if data.get("cores") is None else tuple(
+                           int(v) for v in data["cores"]))
         except RockrotateError as error:
             raise RockrotateError(f"{source}: {error}") from None
         except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -240,7 +248,8 @@ class ColourModel:
         return ColourModel(means=self.means, covariances=self.covariances, weights=self.weights,
                            classes=tuple(swap[int(c)] for c in self.classes),
                            colour_a=self.colour_b, colour_b=self.colour_a, pinned=self.pinned,
-                           shade_floor=None if self.shade_floor is None else self.shade_floor[::-1])
+                           shade_floor=None if self.shade_floor is None else self.shade_floor[::-1],
+                           cores=None if self.cores is None else self.cores[::-1])
 
 
 def lookup_table(model: ColourModel) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
@@ -261,13 +270,26 @@ def _lookup_table_cached(model):
     lut = np.zeros((N_U, N_U, N_W), dtype=np.uint8)
     floor = (np.array([0.0, *model.shade_floor]) if model.shade_floor is not None
              else np.array([np.inf, 0.0, 0.0]))
+    hue = _core_rule(model)
     cov_u = np.ascontiguousarray(arr["covs"][:, :2, :2])
     _, logdet_u = np.linalg.slogdet(2 * np.pi * cov_u)
     build_lut(arr["means"], np.ascontiguousarray(prec), log_norms,
               np.ascontiguousarray(np.linalg.inv(cov_u)), np.log(arr["weights"]) - 0.5 * logdet_u,
-              arr["classes"], axes, N_U, N_W, floor, lut)
+              arr["classes"], axes, N_U, N_W, floor, *hue, lut)
     lut.setflags(write=False)
     return lut, axes
+
+
+def _core_rule(model: ColourModel):
+    """Core means (2, 2), pooled chromaticity precision (2, 2) and the highlight level."""
+    arr = model.arrays
+    if model.cores is None:
+        return np.zeros((2, 2)), np.eye(2), np.inf
+    ka, kb = model.cores
+    mu = np.ascontiguousarray(arr["means"][[ka, kb], :2])
+    pooled = 0.5 * (arr["covs"][ka, :2, :2] + arr["covs"][kb, :2, :2])
+    bright = float(max(arr["means"][ka, 2], arr["means"][kb, 2]) + 0.5 * SHADE_RANGE)
+    return mu, np.ascontiguousarray(np.linalg.inv(pooled)), bright
 
 
 # --------------------------------------------------------------------------- mixture fitting
@@ -596,13 +618,15 @@ def _label_components(means, covs, weights, colors, x=None):
     lit2 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 2])
     floors = None
     if distinct:
-        floors = _shade_floors(x, means, covs, weights, classes,
-                               [core_stats[0][0], core_stats[1][0]])
+        floors = _shade_floors(x, means, covs, classes, k1, k2)
+    core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)
         lit1, lit2 = lit2, lit1
         floors = None if floors is None else floors[::-1]
-    return classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors))
+        core_pair = None if core_pair is None else core_pair[::-1]
+    return (classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors)),
+            core_pair)
 
 
 def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
@@ -659,25 +683,25 @@ def _single_colour(means, covs, weights, core, colors):
         if k in core or (same_hue and means[k][2] >= m[2] - SHADE_RANGE):
             classes[k] = label
     hexes = [_hex(lit), "#000000"] if label == 1 else ["#000000", _hex(lit)]
-    return classes, hexes[0], hexes[1], None
+    return classes, hexes[0], hexes[1], None, None
 
 
-def _shade_floors(x, means, covs, weights, classes, core_means) -> list[float]:
+def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
     """Per bead hue, the log brightness that splits its lit beads from the shadow.
 
-    The samples of each hue (A or B by the chromaticity marginal of their components) are
+    The samples of each hue (the nearer core in chromaticity, pooled core covariance) are
     thresholded in ``w`` by minimum-error thresholding over [core - 3, core + 1].
     """
-    bead = classes > 0
-    log_r, _ = _log_resp(x[:, :2], means[bead][:, :2], covs[bead][:, :2, :2],
-                         weights[bead] / weights[bead].sum())
-    r = np.exp(log_r)
-    cls = classes[bead]
-    side = np.where(r[:, cls == 1].sum(axis=1) >= r[:, cls == 2].sum(axis=1), 1, 2)
+    pooled = np.linalg.inv(0.5 * (covs[k1, :2, :2] + covs[k2, :2, :2]))
+    d1 = x[:, :2] - means[k1, :2]
+    d2 = x[:, :2] - means[k2, :2]
+    near_1 = (np.einsum("ni,ij,nj->n", d1, pooled, d1)
+              <= np.einsum("ni,ij,nj->n", d2, pooled, d2))
+    side = np.where(near_1, classes[k1], classes[k2])
     floors = []
-    for label, core in zip((1, 2), core_means):
-        lo = core[2] - 3.0
-        t = _minimum_error_threshold(x[side == label, 2], lo, core[2] + 1.0)
+    for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
+        lo = means[k, 2] - 3.0
+        t = _minimum_error_threshold(x[side == label, 2], lo, means[k, 2] + 1.0)
         floors.append(float(lo) if t is None else t)
     return floors
 
@@ -689,10 +713,10 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
     means, covs, weights = _fit_mixture(samples, seed=seed)
     x = np.concatenate([s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
                         for s in samples])
-    classes, hex_a, hex_b, floors = _label_components(means, covs, weights, nominal, x)
+    classes, hex_a, hex_b, floors, cores = _label_components(means, covs, weights, nominal, x)
     return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
                                    colour_b=hex_b, pinned=nominal is not None,
-                                   shade_floor=floors)
+                                   shade_floor=floors, cores=cores)
 
 
 def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,

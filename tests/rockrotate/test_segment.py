@@ -89,11 +89,14 @@ def test_lut_kernel_equals_its_python_version(model):
                 2 * math.pi * cov_u)[1], arr["classes"], axes)
     floor = (np.array([0.0, *model.shade_floor]) if model.shade_floor is not None
              else np.array([np.inf, 0.0, 0.0]))
+    from rockrotate.segment import _core_rule
+
+    hue = _core_rule(model)
     small = np.zeros((3, N_U, 8), np.uint8)
     # a slab of the table (3 u1 rows, 8 w bins) through the plain-Python kernel
     sub_axes = axes.copy()
-    build_lut.py_func(*args[:6], sub_axes, 3, 8, floor, small)
+    build_lut.py_func(*args[:6], sub_axes, 3, 8, floor, *hue, small)
     full = np.zeros((3, N_U, 8), np.uint8)
-    build_lut(*args[:6], sub_axes, 3, 8, floor, full)
+    build_lut(*args[:6], sub_axes, 3, 8, floor, *hue, full)
     np.testing.assert_array_equal(small, full)
     assert lut.shape == (N_U, N_U, N_W) and set(np.unique(lut)) <= {0, 1, 2}
