@@ -72,10 +72,10 @@ def measure():
 
 @pytest.fixture(scope="session")
 def check(paint, measure):
-    """``check(name, **paint_kwargs)`` -> :class:`Row`, measured once per session."""
+    """``check(name, paint_kwargs)`` -> :class:`Row`, measured once per session."""
     cache: dict = {}
 
-    def _check(name, **kwargs) -> Row:
+    def _check(name: str, kwargs: dict) -> Row:
         key = repr(sorted(kwargs.items()))
         if key not in cache:
             cache[key] = _row(name, paint(**kwargs), measure)
@@ -128,7 +128,7 @@ def _assert_clean(rows):
 
 @pytest.fixture(scope="session")
 def clean_rows(check):
-    return [check(name, **kwargs) for name, kwargs in _clean_cases(CLEAN_SEEDS)]
+    return [check(name, kwargs) for name, kwargs in _clean_cases(CLEAN_SEEDS)]
 
 
 def test_clean_images_meet_the_issue_gates(clean_rows):
@@ -158,7 +158,7 @@ def test_tilted_tube_gives_the_level_tube_i_s(paint, check, case):
     level_kwargs = {k: v for k, v in kwargs.items() if k != "tilt_deg"}
     np.testing.assert_array_equal(paint(**kwargs).tube_labels,
                                   paint(**level_kwargs).tube_labels)     # the same scene
-    tilted, level = check(name, **kwargs), check("level partial seed=5", **level_kwargs)
+    tilted, level = check(name, kwargs), check("level partial seed=5", level_kwargs)
     d = abs(tilted.result.intensity_of_segregation - level.result.intensity_of_segregation)
     assert d <= TILT_MAX, _table([level, tilted])
 
@@ -198,7 +198,7 @@ def test_measurement_does_not_modify_its_input(paint, measure):
 
 @pytest.mark.slow
 def test_clean_sweep_over_more_seeds(check):
-    _assert_clean([check(name, **kwargs) for name, kwargs in _clean_cases(SLOW_SEEDS)])
+    _assert_clean([check(name, kwargs) for name, kwargs in _clean_cases(SLOW_SEEDS)])
 
 
 @pytest.mark.slow
