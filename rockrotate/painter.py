@@ -36,8 +36,8 @@ Truth
 -----
 ``labels`` (image frame) and ``tube_labels`` (tube frame) hold, for the centre of each pixel,
 the species of the visible front-layer bead (1 = A, small; 2 = B, large) and 0 for voids and
-the shadowed back layer, the tube wall, the background, and wall glare that saturates every
-channel whatever lies behind it. They come from the geometry alone, before PSF, noise or
+the shadowed back layer, the tube wall, the background, and pixels that the wall glare helps
+to saturate in every channel (their colour is lost). They come from the geometry alone, before PSF, noise or
 JPEG. A tilted tube is painted directly in the image frame (rotation maps discs to discs),
 so the image-frame labels are exact too; ``tube_labels`` is the same geometry sampled on the
 tube's own pixel grid and does not depend on the tilt.
@@ -245,8 +245,8 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     specular : float
         Strength of the white specular highlight on the beads [-], >= 0.
     wall_glare : float
-        Peak of a white reflection band on the wall [-] (linear; >= 1 saturates its core,
-        which is then labelled 0), >= 0.
+        Peak of a white reflection band on the wall [-] (linear, >= 0); pixels it drives to
+        saturation in every channel are labelled 0.
     optics_sigma : float
         Lens and anti-aliasing-filter PSF [px], >= 0.
     demosaic : bool
@@ -321,8 +321,6 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
         del dx, dy
 
     labels = _labels_from_ids(ids, beads)
-    if glare is not None:
-        labels[glare * wb.min() >= 1.0] = 0   # saturated whatever lies behind
 
     radiance = _shade(ids, beads, bead_xy_img, lights, float(specular))
     radiance[ids < 0] = _VOID_ALBEDO
@@ -338,13 +336,16 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
                          * _smooth_field(rng_look, (height_img, width_img))[outside][:, None])
     del interior, outer, outside
 
-    illum = _illumination(corners_xy, (height_img, width_img), float(illumination_falloff),
-                          light_angle)
-    radiance *= illum[..., None]
-    del illum
+    falloff = float(illumination_falloff)
+    radiance *= _illumination(corners_xy, falloff, light_angle,
+                              np.arange(width_img, dtype=np.float32)[None, :] + 0.5,
+                              np.arange(height_img, dtype=np.float32)[:, None] + 0.5)[..., None]
     if glare is not None:
         radiance += glare[..., None]
     radiance *= wb
+    if glare is not None:
+        labels[_glare_saturated(radiance, glare)] = 0
+        del glare
     sigma = math.hypot(float(optics_sigma), float(blur_sigma))
     if sigma > 0:
         import cv2
@@ -371,8 +372,20 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
         tube_labels = labels[margin:margin + height, margin:margin + length].copy()
         roi = (margin, margin, margin + length, margin + height)
     else:
-        tube_labels = _tube_frame_labels(beads, length, height, float(wall_glare),
-                                         glare_phase, float(wb.min()))
+        glare_view = None
+        if wall_glare > 0:
+            # what the camera sees of each tube pixel: lights turned into the tube frame,
+            # illumination and glare where that pixel lands in the image
+            lights_tube = [(np.r_[rot.T @ d[:2], d[2]], w) for d, w in lights]
+
+            def illumination_at(xy):
+                xy_img = to_image(xy)
+                return _illumination(corners_xy, falloff, light_angle, xy_img[..., 0],
+                                     xy_img[..., 1])
+            glare_view = dict(strength=float(wall_glare), phase=glare_phase, wb=wb,
+                              lights=lights_tube, specular=float(specular),
+                              illumination_at=illumination_at)
+        tube_labels = _tube_frame_labels(beads, length, height, glare_view)
         roi = None
 
     n_front = int(front["r"].size)
@@ -761,19 +774,31 @@ def _smooth_field(rng, shape, *, amplitude=0.15, nodes=(6, 9)):
                       interpolation=cv2.INTER_CUBIC)
 
 
-def _illumination(corners_xy, shape, falloff, angle):
-    """Relative illumination, 1 at one end of the tube to 1 - falloff at the other.
+def _illumination(corners_xy, falloff, angle, x, y):
+    """Relative illumination [-] at image points (x, y) [px]: 1 at one end of the tube.
 
-    Linear along the image direction ``angle`` [rad] from the x axis, over the tube's extent.
+    Linear along the image direction ``angle`` [rad] from the x axis, from 1 to
+    ``1 - falloff`` over the tube's extent (``corners_xy``); x and y broadcast.
     """
     direction = np.array([math.cos(angle), math.sin(angle)])
     proj = corners_xy @ direction
-    lo, hi = proj.min(), proj.max()
-    h, w = shape
-    t = ((np.arange(w, dtype=np.float32)[None, :] + 0.5) * np.float32(direction[0])
-         + (np.arange(h, dtype=np.float32)[:, None] + 0.5) * np.float32(direction[1]) - lo)
+    lo, hi = float(proj.min()), float(proj.max())
+    t = (x * np.float32(direction[0]) + y * np.float32(direction[1]) - np.float32(lo))
     t = np.clip(t / np.float32(hi - lo), 0.0, 1.0)
     return (1.0 - falloff * t).astype(np.float32)
+
+
+_GLARE_FLOOR = 0.02   # glare below this never counts as the cause of a saturation [-]
+
+
+def _glare_saturated(final_linear, glare):
+    """Pixels whose every channel saturates with the wall glare's help: colour unknowable.
+
+    ``final_linear`` (H, W, 3) is the linear picture before PSF and noise; specular
+    highlights away from the glare stay bead pixels (their share of a bead does not depend
+    on its size).
+    """
+    return (glare > _GLARE_FLOOR) & (final_linear >= 1.0).all(axis=-1)
 
 
 def _bayer_round_trip(radiance):
@@ -803,18 +828,25 @@ def _jpeg_round_trip(image, quality):
     return np.ascontiguousarray(decoded[..., ::-1]), buf.tobytes()
 
 
-def _tube_frame_labels(beads, length, height, wall_glare, glare_phase, wb_min):
+def _tube_frame_labels(beads, length, height, glare_view=None):
     """Truth on the tube's own pixel grid (the same geometry, unrotated).
 
     Only the front layer can give a label, and no back bead is ever nearer than a front one
-    at a pixel that a front bead covers, so the back layer is left out.
+    at a pixel that a front bead covers, so the back layer is left out. With wall glare the
+    tube pixels are shaded as the camera sees them, to find those the glare saturates.
     """
-    front = {k: beads[k][beads["front"]] for k in ("xy", "r", "z", "species", "front")}
+    keys = ("xy", "r", "z", "species", "front", "albedo", "shade")
+    front = {k: beads[k][beads["front"]] for k in keys}
     ids = _zbuffer((height, length), front["xy"], front["r"], front["z"])
     labels = _labels_from_ids(ids, front)
-    if wall_glare > 0:
-        v = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
-        u = (np.arange(length, dtype=np.float32)[None, :] + 0.5) / length
-        glare = _glare_profile(u, v, wall_glare, glare_phase)
-        labels[glare * wb_min >= 1.0] = 0
+    if glare_view is not None:
+        scene = _shade(ids, front, front["xy"], glare_view["lights"], glare_view["specular"])
+        scene[ids < 0] = _VOID_ALBEDO
+        rows, cols = np.mgrid[0:height, 0:length].astype(np.float32) + np.float32(0.5)
+        scene *= glare_view["illumination_at"](np.stack([cols, rows], axis=-1))[..., None]
+        glare = _glare_profile(cols / length, rows / height, glare_view["strength"],
+                               glare_view["phase"])
+        scene += glare[..., None]
+        scene *= glare_view["wb"]
+        labels[_glare_saturated(scene, glare)] = 0
     return labels

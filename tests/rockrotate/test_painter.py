@@ -211,6 +211,17 @@ def test_wall_glare_saturates_its_core_and_labels_it_neither(small_tube):
     assert white[lost].mean() > 0.95
 
 
+def test_tilted_wall_glare_truth_agrees_between_frames(small_tube):
+    # The tube-frame truth of a tilted tube with glare is shaded as the camera sees it, so
+    # the image-frame and tube-frame label counts agree to the pixel-boundary fraction.
+    painted = paint_tube(seed=6, wall_glare=1.4, tilt_deg=-30.0, **small_tube)
+    level = paint_tube(seed=6, **small_tube)
+    for species in (1, 2):
+        in_tube = np.count_nonzero(painted.tube_labels == species)
+        assert np.count_nonzero(painted.labels == species) == pytest.approx(in_tube, rel=0.01)
+        assert in_tube < 0.97 * np.count_nonzero(level.tube_labels == species)  # glare took some
+
+
 def test_tiny_beads_paint_with_mixed_pixels():
     painted = paint_tube(seed=7, **HARD_CASES["tiny_3_4"], length_px=400, height_px=120)
     r = painted.beads["r"][painted.beads["front"]]
