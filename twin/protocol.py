@@ -29,8 +29,9 @@ of turns it is ``y = +side/2``.
 
 Sequence of one trial (``rocks`` rocks, right-leaning first, as in the paper's Sec. IV)::
 
-    rock to +theta, settle, photograph (right) -> tilt to +phi (past repose) -> [turn 180 deg]
-    -> rock to -theta, settle, photograph (left) -> tilt to -phi -> [turn] -> rock to +theta ...
+    rock to +theta, settle, photograph (right) -> tilt to +phi (past repose), settle
+    -> [turn 180 deg] -> rock to -theta, settle, photograph (left) -> tilt to -phi, settle
+    -> [turn] -> rock to +theta ...
 
 ``[turn]`` happens in the ``rock_rotate`` trial only; the ``control`` trial does the same rocks and
 tilts without it, so that the inversion is the only difference between the two trials.
@@ -190,7 +191,8 @@ class Phase:
     duration : float
         Ramp duration [s] (at the protocol's tilt or turn rate).
     settle : bool
-        Whether to run on after the ramp until :meth:`Protocol.is_settled`.
+        Whether to run on after the ramp until :meth:`Protocol.is_settled` (rocks, and tilts:
+        a simulated pile that shifts at the steep tilt comes to rest before the turn).
     side : str or None
         Camera of the photograph taken at the end (``"left"``/``"right"``), or None.
     step : int or None
@@ -252,7 +254,7 @@ def build_schedule(protocol: Protocol) -> tuple[Phase, ...]:
         steep = sign * protocol.tilt_angle
         phases.append(Phase(kind="tilt", rock=rock, tilt_start=tilt, tilt_end=steep,
                             turn_start=turn, turn_end=turn,
-                            duration=abs(steep - tilt) / protocol.tilt_rate, settle=False,
+                            duration=abs(steep - tilt) / protocol.tilt_rate, settle=True,
                             side=None, step=None, facing_wall=facing_wall(turn)))
         tilt = steep
         if protocol.trial == "rock_rotate":
@@ -277,3 +279,103 @@ def photographs(protocol: Protocol) -> list[dict]:
                             facing_wall=phase.facing_wall,
                             inverted=phase.facing_wall != FACING_WALL_UNTURNED))
     return out
+
+
+class ScheduleGravity:
+    """Gravity g(t) of the phase being run: the callable the DEM engine is given.
+
+    ``t`` is the simulation time [s]; :meth:`begin` sets the phase and the time it started.
+    Before the first phase, gravity is that of the level, unturned tube.
+    """
+
+    def __init__(self, magnitude: float = STANDARD_GRAVITY):
+        self.magnitude = float(magnitude)
+        self.phase: Phase | None = None
+        self.start = 0.0
+
+    def begin(self, phase: Phase, start: float) -> None:
+        """Run ``phase`` from simulation time ``start`` [s] on."""
+        self.phase, self.start = phase, float(start)
+
+    def __call__(self, t: float) -> np.ndarray:
+        if self.phase is None:
+            return gravity_vector(0.0, 0.0, self.magnitude)
+        return self.phase.gravity(t - self.start, self.magnitude)
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseRun:
+    """What happened in one phase of :func:`run_schedule`.
+
+    Attributes
+    ----------
+    phase : Phase
+    start, end : float
+        Simulation time at the start and end [s].
+    settled : bool or None
+        For a settling phase: True if the kinetic-energy criterion was met, False if the time
+        cap ended it; None for a phase without settling.
+    kinetic_energy_per_mass : float
+        At the end of the phase [J kg^-1].
+    """
+
+    phase: Phase
+    start: float
+    end: float
+    settled: bool | None
+    kinetic_energy_per_mass: float
+
+
+def run_schedule(simulation, protocol: Protocol, gravity: ScheduleGravity, *, dt: float,
+                 total_mass: float, check_interval: float = 0.02, on_photograph=None,
+                 phases=None) -> list[PhaseRun]:
+    """Drive a simulation through the protocol: ramps, settles, photographs.
+
+    Parameters
+    ----------
+    simulation : object
+        Anything with ``run(steps)``, ``time`` [s] and ``kinetic_energy()`` -> (translational,
+        rotational) [J], e.g. :class:`twin.engine.Simulation` built with ``gravity=gravity``.
+    protocol : Protocol
+    gravity : ScheduleGravity
+        The callable the simulation evaluates; this function sets its phase.
+    dt : float
+        The simulation's time step [s].
+    total_mass : float
+        Mass of the mobile beads [kg] (kinetic energy per unit mass for the settle criterion).
+    check_interval : float, optional
+        Simulated time between settle checks [s].
+    on_photograph : callable, optional
+        ``on_photograph(phase, simulation)`` after every settled rock (the photograph; a caller
+        may also checkpoint here).
+    phases : sequence of Phase, optional
+        Run these instead of ``protocol.schedule()`` (e.g. the rest of a resumed run).
+
+    Returns
+    -------
+    list of PhaseRun
+    """
+    _check("dt", dt, dt > 0, "> 0 s")
+    _check("total_mass", total_mass, total_mass > 0, "> 0 kg")
+    _check("check_interval", check_interval, check_interval >= dt, ">= dt")
+    check_steps = max(1, int(round(check_interval / dt)))
+    runs = []
+    for phase in protocol.schedule() if phases is None else phases:
+        start = simulation.time
+        gravity.begin(phase, start)
+        ramp_steps = int(math.ceil(phase.duration / dt - 1e-9))
+        if ramp_steps:
+            simulation.run(ramp_steps)
+        ramp_end = simulation.time
+        energy = float(sum(simulation.kinetic_energy())) / total_mass
+        settled = None
+        if phase.settle:
+            while not protocol.is_settled(energy, simulation.time - ramp_end):
+                simulation.run(check_steps)
+                energy = float(sum(simulation.kinetic_energy())) / total_mass
+            settled = bool(energy < protocol.settle_kinetic_energy)
+        runs.append(PhaseRun(phase=phase, start=start, end=simulation.time, settled=settled,
+                             kinetic_energy_per_mass=energy))
+        if phase.side is not None and on_photograph is not None:
+            on_photograph(phase, simulation)
+    return runs

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from twin.errors import SimulationError
-from twin.protocol import (FACING_WALL_UNTURNED, STANDARD_GRAVITY, Protocol, build_schedule,
-                           facing_wall, gravity_vector, photographs)
+from twin.protocol import (FACING_WALL_UNTURNED, STANDARD_GRAVITY, Protocol, ScheduleGravity,
+                           build_schedule, facing_wall, gravity_vector, photographs,
+                           run_schedule)
 from twin.units import DEG
 
 G = STANDARD_GRAVITY
@@ -70,7 +71,7 @@ def test_phases_are_continuous_in_gravity_and_ramps_take_rate_time():
                                    atol=1e-12)
     tilt = next(p for p in phases if p.kind == "tilt")
     assert tilt.duration == pytest.approx(30 * DEG / protocol.tilt_rate, rel=1e-14)
-    assert not tilt.settle and tilt.side is None
+    assert tilt.settle and tilt.side is None
     turn = next(p for p in phases if p.kind == "turn")
     assert turn.duration == pytest.approx(math.pi / protocol.turn_rate, rel=1e-14)
     # Second rock ramps from +60 deg (the tilt) through level to -30 deg.
@@ -123,3 +124,68 @@ def test_from_deg_and_facing_wall():
 def test_bad_protocol_parameters_are_one_line_errors(kwargs, match):
     with pytest.raises(SimulationError, match=match):
         Protocol(**kwargs)
+
+
+class FakeSimulation:
+    """Time advances by dt per step; the kinetic energy per unit mass (total mass 2 kg) gets
+    ``peak`` per unit change of g_x / |g| (a rock sets the beads flowing) and decays with time
+    constant ``tau``."""
+
+    def __init__(self, gravity, dt, tau=0.1, peak=1e-2):
+        self.gravity, self.dt, self.tau, self.peak = gravity, dt, tau, peak
+        self.time, self.energy, self.samples = 0.0, 0.0, []
+        self.last = gravity(0.0).copy()
+
+    def run(self, steps):
+        for _ in range(steps):
+            self.time += self.dt
+            g = self.gravity(self.time).copy()
+            self.samples.append((self.time, g))
+            kick = self.peak * abs(g[0] - self.last[0]) / G
+            self.energy = self.energy * math.exp(-self.dt / self.tau) + kick
+            self.last = g
+
+    def kinetic_energy(self):
+        return (2.0 * self.energy, 0.0)
+
+
+def test_run_schedule_ramps_settles_and_photographs_in_order():
+    protocol = Protocol(trial="rock_rotate", rocks=3, settle_kinetic_energy=1e-6,
+                        settle_min_time=0.2, settle_max_time=5.0)
+    gravity = ScheduleGravity()
+    dt = 1e-3
+    sim = FakeSimulation(gravity, dt)
+    shots = []
+    runs = run_schedule(sim, protocol, gravity, dt=dt, total_mass=2.0, check_interval=0.01,
+                        on_photograph=lambda phase, s: shots.append((phase.side, phase.step,
+                                                                     phase.facing_wall,
+                                                                     s.time)))
+    assert [r.phase.kind for r in runs] == ["rock", "tilt", "turn", "rock", "tilt", "turn",
+                                            "rock"]
+    assert [(side, step, wall) for side, step, wall, _ in shots] == [
+        ("right", 0, FACING_WALL_UNTURNED), ("left", 0, -FACING_WALL_UNTURNED),
+        ("right", 1, FACING_WALL_UNTURNED)]
+    for run in runs:
+        # Each ramp lasts its duration to within one step; rocks and tilts settle, turns not.
+        assert run.end - run.start >= run.phase.duration - 1e-9
+        assert run.phase.settle == (run.phase.kind != "turn")
+        if run.phase.settle:
+            assert run.settled and run.kinetic_energy_per_mass < 1e-6
+        else:
+            assert run.settled is None
+            assert run.end - run.start == pytest.approx(run.phase.duration, abs=dt)
+    # Gravity keeps |g| and follows the phases: during the first turn it leaves the x-z plane.
+    turn = runs[2]
+    inside = [g for t, g in sim.samples if turn.start < t < turn.end]
+    assert max(abs(g[1]) for g in inside) > 0.4 * G
+    np.testing.assert_allclose([np.linalg.norm(g) for _, g in sim.samples], G, rtol=1e-12)
+
+
+def test_run_schedule_time_cap_ends_an_unsettled_rock():
+    protocol = Protocol(trial="control", rocks=1, settle_kinetic_energy=1e-12,
+                        settle_min_time=0.0, settle_max_time=0.5)
+    gravity = ScheduleGravity()
+    sim = FakeSimulation(gravity, 1e-3, tau=10.0)
+    (run,) = run_schedule(sim, protocol, gravity, dt=1e-3, total_mass=2.0)
+    assert run.settled is False
+    assert run.end - run.start == pytest.approx(run.phase.duration + 0.5, abs=0.021)
