@@ -179,9 +179,10 @@ HARD_CASES: dict[str, dict] = {
     "specular_strong": dict(specular=1.6),
     "tiny_3_4": dict(small_radius_px=3.0, large_radius_px=4.0),
     "tiny_3_5": dict(small_radius_px=3.0, large_radius_px=5.0),
-    "black_white": dict(colors=("#1e1e1e", "#ebebeb")),
-    "white_black": dict(colors=("#ebebeb", "#1e1e1e")),
-    "cream_black": dict(colors=("#e8d9b0", "#1e1e1e")),
+    # black plastic reflects ~3 % (sRGB 46), white ~83 %, cream a yellowish white
+    "black_white": dict(colors=("#2e2e2e", "#ebebeb")),
+    "white_black": dict(colors=("#ebebeb", "#2e2e2e")),
+    "cream_black": dict(colors=("#e8d9b0", "#2e2e2e")),
     "green_yellow": dict(colors=("#2e9e3e", "#e8c220")),
     "wall_glare": dict(wall_glare=1.4),
     "tilt_+30": dict(tilt_deg=30.0),
