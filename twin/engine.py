@@ -103,6 +103,16 @@ class Gravity:
             self.constant = vector.copy()
         self._out = np.zeros(3)
 
+    def at(self, times: np.ndarray) -> np.ndarray:
+        """g at each of ``times`` [s] as a new (T, 3) float64 array [m/s^2]."""
+        times = np.asarray(times, dtype=np.float64)
+        if self.constant is not None:
+            return np.repeat(self.constant[None, :], times.size, axis=0)
+        if self.function is not None:
+            return np.array([self(t).copy() for t in times]).reshape(times.size, 3)
+        return np.stack([np.interp(times, self.times, self.vectors[:, a]) for a in range(3)],
+                        axis=1)
+
     def __call__(self, t: float) -> np.ndarray:
         """g(t) [m/s^2] as a (3,) float64 array (reused: copy it to keep it)."""
         if self.constant is not None:
@@ -361,24 +371,52 @@ class Simulation:
         if int(steps) != steps or steps < 0:
             raise SimulationError(f"steps must be an int >= 0, got {steps!r}")
         self._set_threads()
-        st = self.state
-        dt = self.integration.dt
-        half_skin_sq = (0.5 * self.skin) ** 2
-        kick_drift = self._k["kick_drift"]
-        for _ in range(int(steps)):
-            kick_drift(dt, st.positions, st.velocities, st.angular_velocities, st.forces,
-                       st.torques, st.inv_mass, st.inv_inertia, self._xref, self._lo, self._hi,
-                       self._periodic, self._disp, self._status)
-            self._check("drift")
-            if self._disp.max() > half_skin_sq:
-                self._rebuild()
-            t_next = (self.step + 1) * dt
-            self._forces(self.gravity(t_next), dt)
-            self.step += 1
-            self.time = t_next
+        remaining = int(steps)
+        while remaining > 0:
+            batch = min(remaining, self.BATCH)
+            if callback is not None and every:
+                batch = min(batch, every - self.step % every)
+            self._advance(batch)
+            remaining -= batch
             if callback is not None and every and self.step % every == 0:
                 callback(self)
         return self
+
+    #: steps per call of the fused step loop (gravity is precomputed per batch)
+    BATCH = 512
+
+    def _advance(self, n_steps: int):
+        """Exactly n_steps steps through the fused kernel, rebuilding lists as it asks."""
+        st = self.state
+        dt = self.integration.dt
+        half_skin_sq = (0.5 * self.skin) ** 2
+        integ = self.integration
+        ystar, gstar, beta, mu, mur = self._pair
+        wy, wg, wb, wm, wr = self._wall
+        advance = (_integrate.advance_serial if integ.threads == 1
+                   else _integrate.advance_threaded)
+        gravity = np.ascontiguousarray(
+            self.gravity.at((self.step + 1 + np.arange(n_steps)) * dt))
+        done_total, mid_step = 0, False
+        while done_total < n_steps:
+            done, code = advance(
+                n_steps - done_total, mid_step, dt, gravity[done_total:], half_skin_sq,
+                st.positions, st.velocities, st.angular_velocities, st.forces, st.torques,
+                st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species, st.partner,
+                st.shear, st.wall_shear, self._xref, self._lo, self._hi, self._len,
+                self._periodic, self._nbr_start, self._nbr_list, self._nbr_slot,
+                self._chunk_bounds, ystar, gstar, beta, mu, mur, self._wall_axis,
+                self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
+                integ.clip_attraction, integ.max_overlap_fraction, self._fbuf, self._tbuf,
+                self._disp, self._status)
+            done_total += done
+            self.step += done
+            self.time = self.step * dt
+            if code == _integrate.GUARD:
+                self._check("step")
+            mid_step = code == _integrate.NEED_REBUILD
+            if mid_step:
+                self._rebuild()
 
     # ------------------------------------------------------------------ guards
     def _check(self, where):

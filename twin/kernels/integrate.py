@@ -20,6 +20,7 @@ from ._jit import JIT, JIT_PARALLEL
 # helpers called per bead or per pair: inlined, so that no array arguments are
 # reference-counted on every call (that costs ~40 ns per array argument)
 JIT_INLINE = {**JIT, "inline": "always"}
+from .contact import pair_forces, pair_forces_serial
 from .walls import bead_wall_forces
 
 OK = 0
@@ -204,3 +205,102 @@ def kinetic_energy(velocities, omegas, mass, inv_inertia):
                                + velocities[i, 2] ** 2)
         er += 0.5 / inv_inertia[i] * (omegas[i, 0] ** 2 + omegas[i, 1] ** 2 + omegas[i, 2] ** 2)
     return et, er
+
+
+# ---------------------------------------------------------------- fused step loops
+NEED_REBUILD = 1
+GUARD = 2
+
+
+@njit(**JIT_INLINE)
+def _tripped(status):
+    for c in range(status.shape[0]):
+        if status[c, 0] != OK:
+            return True
+    return False
+
+
+@njit(**JIT_INLINE)
+def _worst(values):
+    worst = 0.0
+    for v in values:
+        if v > worst:
+            worst = v
+    return worst
+
+
+@njit(**JIT)
+def advance_serial(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions, velocities,
+                   omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                   partner, shear, wall_shear, xref, lo, hi, box_len, periodic, nbr_start,
+                   nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu, mu_roll,
+                   wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                   wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf, disp,
+                   status):
+    """Up to n_steps velocity-Verlet steps in one call (no Python between steps).
+
+    gravity_steps (n_steps, 3): g at the end of each step [m/s^2]. mid_step: the first
+    step's drift is already done (resume after a list rebuild). Returns (steps_done, code):
+    code 0 all done; NEED_REBUILD: a bead moved more than skin/2 — the drift of step
+    steps_done is done, its forces are pending; GUARD: status holds the trouble.
+    """
+    done = 0
+    for s in range(n_steps):
+        if not mid_step:
+            kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass,
+                              inv_inertia, xref, lo, hi, periodic, disp, status)
+            if _tripped(status):
+                return done, GUARD
+            if _worst(disp) > half_skin_sq:
+                return done, NEED_REBUILD
+        mid_step = False
+        pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species,
+                           nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear,
+                           box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
+                           max_overlap_fraction, fbuf, tbuf, status)
+        if _tripped(status):
+            return done, GUARD
+        finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, positions, velocities, omegas,
+                           forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                           wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
+                           wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
+                           wall_shear, status)
+        if _tripped(status):
+            return done, GUARD
+        done += 1
+    return done, OK
+
+
+@njit(**JIT)
+def advance_threaded(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions,
+                     velocities, omegas, forces, torques, radii, mass, inv_mass, inv_inertia,
+                     species, partner, shear, wall_shear, xref, lo, hi, box_len, periodic,
+                     nbr_start, nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu,
+                     mu_roll, wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
+                     wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf,
+                     disp, status):
+    """:func:`advance_serial` with the threaded kernels (the same loop, kept in step)."""
+    done = 0
+    for s in range(n_steps):
+        if not mid_step:
+            kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass,
+                       inv_inertia, xref, lo, hi, periodic, disp, status)
+            if _tripped(status):
+                return done, GUARD
+            if _worst(disp) > half_skin_sq:
+                return done, NEED_REBUILD
+        mid_step = False
+        pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
+                    nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic, ystar,
+                    gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf, tbuf,
+                    status)
+        if _tripped(status):
+            return done, GUARD
+        finish_step(dt, gravity_steps[s], fbuf, tbuf, positions, velocities, omegas, forces,
+                    torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                    wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                    wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
+        if _tripped(status):
+            return done, GUARD
+        done += 1
+    return done, OK
