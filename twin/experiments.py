@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -394,10 +394,10 @@ class ExperimentSpec:
         return {name: getattr(self, name) for name in self.__slots__}
 
 
-def require_fidelity(fidelity: str) -> None:
-    """Raise the one-line error for rungs that need the DEM engine."""
+def require_fidelity(fidelity: str, *, available=("continuum",)) -> None:
+    """Raise the one-line error for a rung that is not wired up (here: the periodic slice)."""
     _check("fidelity", fidelity, fidelity in FIDELITIES, f"one of {FIDELITIES}")
-    if fidelity != "continuum":
+    if fidelity not in available:
         raise SimulationError(f"--fidelity {fidelity}: {DEM_MISSING}")
 
 
@@ -675,3 +675,201 @@ def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: in
     return render(positions, np.concatenate([front[1], back[1]]),
                   np.concatenate([front[2], back[2]]), length=length, side=side,
                   facing_wall=wall, camera=camera, tilt=phase.tilt_end, seed=seed)
+
+
+# ---------------------------------------------------------------------------------------------
+# The tube rung: the closed tube in C's DEM engine, driven through the protocol
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TubeConfig:
+    """DEM settings of the tube rung.
+
+    Attributes
+    ----------
+    youngs_modulus : float
+        Bead E [Pa] (paper's Table II: 3e7; softer runs faster, at a cost to measure).
+    restitution : float
+        Normal coefficient of restitution of the beads [-].
+    fill : float
+        Fraction of the engine's packing sites the beads take, in (0, 1] (1:1 by volume).
+    threads : int
+        Engine threads.
+    check_interval : float
+        Simulated time between settle checks [s].
+    """
+
+    youngs_modulus: float = 3e7
+    restitution: float = 0.5
+    fill: float = 0.5
+    threads: int = 2
+    check_interval: float = 0.02
+
+    def __post_init__(self):
+        _check("youngs_modulus", self.youngs_modulus, self.youngs_modulus > 0, "> 0 Pa")
+        _check("restitution", self.restitution, 0 < self.restitution <= 1, "in (0, 1]")
+        _check("fill", self.fill, 0 < self.fill <= 1, "in (0, 1]")
+        _check("threads", self.threads, isinstance(self.threads, int) and self.threads >= 1,
+               "an integer >= 1")
+        _check("check_interval", self.check_interval, self.check_interval > 0, "> 0 s")
+
+
+def _tube_scene(spec: ExperimentSpec, tube, materials, fill: float, seed: int):
+    """C's random packing of the tube at 1:1 by volume, ``fill`` of its sites (or fewer)."""
+    from .scenes import random_packing as engine_packing
+
+    ratio = spec.small_mm / spec.large_mm
+    d_large = spec.large_mm * 1e-3
+    pitch = 1.02 * d_large
+    sites = (int(tube.length / pitch) * int(tube.side / pitch) ** 2)
+    per_site = max(1, int(math.floor(pitch / (2.0 * 0.5 * ratio * d_large * 1.02)))) ** 3
+    small_per_large = 1.0 / ratio ** 3
+    n_large = max(1, int(fill * sites / (1.0 + small_per_large / per_site)))
+    while True:
+        try:
+            return engine_packing(box=tube, n_large=n_large, size_ratio=ratio,
+                                  large_diameter=d_large, materials=materials, seed=seed)
+        except SimulationError:
+            if n_large == 1:
+                raise
+            n_large = max(1, int(0.9 * n_large))
+
+
+def _profiles(labels, positions, radii, species, *, side: float, facing_wall: int, rows: int):
+    """Near-wall (label pixels) and bulk (bead volume) small-bead fraction per grid row band.
+
+    A band without any bead (above a shallow pile) has no concentration: None, written as an
+    empty field in truth.csv.
+    """
+    from rockrotate.grid import cell_edges
+
+    height = labels.shape[0]
+    edges = cell_edges(height, rows)
+    wall = []
+    for i in range(rows):
+        band = labels[edges[i]:edges[i + 1]]
+        beads = np.count_nonzero(band)
+        wall.append(np.count_nonzero(band == 1) / beads if beads else None)
+    depth = (0.5 * side + facing_wall * positions[:, 2]) / side  # from the photograph's top
+    band_of = np.clip(np.searchsorted(edges / height, depth, side="right") - 1, 0, rows - 1)
+    volume = radii ** 3
+    bulk = []
+    for i in range(rows):
+        inside = band_of == i
+        total = volume[inside].sum()
+        bulk.append(float(volume[inside & (species == 0)].sum() / total) if total else None)
+    return wall, bulk
+
+
+def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = TubeConfig(),
+                    camera=None, progress=None) -> dict:
+    """Both trials in the closed tube (DEM), photographed after every rock, into EXP.
+
+    Each trial starts from the same packing, runs :func:`twin.protocol.run_schedule` in C's
+    engine and, after each rock, renders the camera-facing wall into the DESIGN layout with
+    its label image (:class:`FolderWriter`) and checkpoints the run, so a killed run resumes
+    after its last photograph. truth.csv holds per photograph the label image's I_s and the
+    near-wall (label pixels) and bulk (bead volumes) small-bead fraction of every grid row;
+    verdict.json is rockrotate's verdict on the label-image series.
+
+    Returns the verdict dictionary.
+    """
+    from dataclasses import asdict
+
+    from rockrotate.classify import classify_series
+    from rockrotate.io.write import write_csv, write_json, write_text
+
+    from .config import Material, Tube
+    from .engine import Simulation
+    from .protocol import TRIALS, Protocol, ScheduleGravity, run_schedule
+    from .render import Camera, render
+    from .units import CM
+
+    camera = camera or Camera(jpeg_quality=92, noise_sigma=2.0, seed=spec.seed)
+    out = Path(out)
+    tube = Tube(length=spec.length_cm * CM, side=spec.height_cm * CM)
+    bead = Material(restitution=tube_config.restitution,
+                    youngs_modulus=tube_config.youngs_modulus)
+    parameters = {"tube_rung": asdict(tube_config), "material": asdict(bead),
+                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
+    toml = twin_toml(spec, parameters)
+    marker = out / "twin.toml"
+    if marker.exists() and marker.read_text(encoding="utf-8") != toml:
+        raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
+                              "choose another --out")
+    scene = _tube_scene(spec, tube, [bead, bead], tube_config.fill, spec.seed)
+    writer = FolderWriter(out, spec)
+    checkpoints = out / "checkpoints"
+    extra: dict[tuple, dict] = {}
+    for trial in TRIALS:
+        protocol = Protocol(trial=trial, rocks=spec.rocks)
+        phases = protocol.schedule()
+        gravity = ScheduleGravity(protocol.gravity)
+        done = sorted(checkpoints.glob(f"{trial}_phase*.npz"))
+        if done:
+            sim = Simulation.load_checkpoint(done[-1], gravity=gravity)
+            first = int(done[-1].stem.rsplit("phase", 1)[1]) + 1
+        else:
+            sim = Simulation(scene.positions, scene.radii, materials=scene.materials,
+                             box=scene.box, species=scene.species,
+                             integration=replace(scene.integration,
+                                                 threads=tube_config.threads),
+                             gravity=gravity)
+            first = 0
+        mass = float(np.sum(sim.state.mass[sim.state.inv_mass > 0]))
+        for index in range(first, len(phases)):
+            phase = phases[index]
+            run_schedule(sim, protocol, gravity, dt=sim.integration.dt, total_mass=mass,
+                         check_interval=tube_config.check_interval, phases=[phase])
+            if phase.side is None:
+                continue
+            mobile = ~sim.frozen
+            positions, radii, species = sim.positions[mobile], sim.radii[mobile], \
+                sim.species[mobile]
+            photo = render(positions, radii, species, length=tube.length, side=tube.side,
+                           facing_wall=phase.facing_wall, camera=camera, tilt=phase.tilt_end,
+                           seed=camera.seed * 100003 + 2 * index + (trial == "control"))
+            wall, bulk = _profiles(photo.labels, positions, radii, species, side=tube.side,
+                                   facing_wall=phase.facing_wall, rows=writer.grid[0])
+            extra[(trial, phase.side, phase.step)] = {
+                **{f"wall_c_r{i}": v for i, v in enumerate(wall)},
+                **{f"bulk_c_r{i}": v for i, v in enumerate(bulk)}, "rock": phase.rock}
+            writer.add(trial, phase.side, phase.step, photo)
+            write_json(checkpoints / f"{trial}_phase{index:03d}.json",
+                       extra[(trial, phase.side, phase.step)])
+            sim.save_checkpoint(checkpoints / f"{trial}_phase{index:03d}.npz")
+            if progress is not None:
+                progress(1)
+    table = _truth_from_disk(writer, spec.rocks, checkpoints)
+    verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
+               "source": "label images of the rendered photographs (tube rung)"}
+    write_csv(out / "truth.csv", table)
+    write_text(out / "experiment.toml", experiment_toml(spec))
+    write_json(out / "verdict.json", verdict)
+    write_text(marker, toml)
+    return verdict
+
+
+def _truth_from_disk(writer: FolderWriter, rocks: int, checkpoints: Path) -> pd.DataFrame:
+    """truth.csv rows from the label images and profile records on disk (resume-safe)."""
+    import json
+
+    import cv2
+    from rockrotate.grid import cell_counts
+    from rockrotate.mixing import fraction_a, intensity_of_segregation
+
+    from .protocol import TRIALS, Protocol
+
+    rows = []
+    for trial in TRIALS:
+        for index, phase in enumerate(Protocol(trial=trial, rocks=rocks).schedule()):
+            if phase.side is None:
+                continue
+            labels = cv2.imread(str(writer.label_path(trial, phase.side, phase.step)),
+                                cv2.IMREAD_UNCHANGED)
+            counts = cell_counts(labels, writer.grid)
+            record = json.loads((checkpoints / f"{trial}_phase{index:03d}.json").read_text())
+            rows.append(dict(trial=trial, side=phase.side, step=phase.step,
+                             intensity_of_segregation=intensity_of_segregation(*counts),
+                             fraction_a=fraction_a(*counts), **record))
+    return pd.DataFrame.from_records(rows)

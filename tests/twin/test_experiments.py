@@ -3,6 +3,7 @@ import json
 import tomllib
 
 import cv2
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -147,3 +148,54 @@ def test_rockrotate_analyze_recovers_every_photographs_true_is(tmp_path):
     assert len(merged) == 24 and merged["error"].isna().all()
     error = merged["intensity_of_segregation"] - merged["label_intensity_of_segregation"]
     assert error.abs().max() <= 0.02, error.describe()
+
+
+def test_profiles_per_row_band_from_labels_and_bead_volumes():
+    from twin.experiments import _profiles
+
+    labels = np.zeros((8, 10), np.uint8)
+    labels[4:6, :4] = 1
+    labels[4:6, 4:] = 2
+    labels[6:, :] = 2
+    side = 0.02
+    # Unturned (facing wall -1): photograph row from the top is depth (side/2 - z) / side.
+    positions = np.array([[0.0, 0.0, -0.001], [0.0, 0.0, -0.002], [0.0, 0.0, -0.009]])
+    radii = np.array([1.0, 2.0, 1.0]) * 1e-3
+    species = np.array([0, 1, 0])
+    wall, bulk = _profiles(labels, positions, radii, species, side=side, facing_wall=-1,
+                           rows=4)
+    assert wall == [None, None, 0.4, 0.0]
+    assert bulk[0] is None and bulk[1] is None
+    assert bulk[2] == pytest.approx(1 / 9, rel=1e-12)  # small 1 mm^3 of 1 + 8 mm^3
+    assert bulk[3] == 1.0
+
+
+@pytest.mark.slow
+def test_tube_rung_runs_the_engine_through_the_protocol_and_resumes(tmp_path):
+    # A 6 cm tube of 3/5 mm beads, softened to 3 MPa, two rocks per trial: C's engine driven by
+    # twin.protocol.run_schedule, photographed after each rock.
+    from twin.experiments import TubeConfig, tube_experiment
+
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=6, rocks=2, fidelity="tube")
+    config = TubeConfig(youngs_modulus=3e6, threads=1)
+    exp = tmp_path / "exp"
+    verdict = tube_experiment(spec, exp, tube_config=config)
+    found = find_images(exp)
+    assert len(found.images) == 4 and not found.problems
+    truth = pd.read_csv(exp / "truth.csv")
+    assert len(truth) == 4 and json.loads((exp / "verdict.json").read_text())["verdict"] == \
+        verdict["verdict"]
+    # Both trials start from the same packing and the same first rock: identical photographs.
+    first = [(exp / t / "right" / "step_000.jpg").read_bytes() for t in ("rock_rotate",
+                                                                          "control")]
+    assert first[0] == first[1]
+    # Resume after the last photograph of rock_rotate was lost: bitwise the same label image.
+    label = exp / "truth" / "labels" / "rock_rotate" / "left" / "step_000.png"
+    before = label.read_bytes()
+    for path in (label, exp / "rock_rotate" / "left" / "step_000.jpg",
+                 exp / "checkpoints" / "rock_rotate_phase003.npz",
+                 exp / "checkpoints" / "rock_rotate_phase003.json", exp / "twin.toml"):
+        path.unlink()
+    tube_experiment(spec, exp, tube_config=config)
+    assert label.read_bytes() == before
+    assert pd.read_csv(exp / "truth.csv").equals(truth)

@@ -7,8 +7,9 @@ def add_parser(subparsers):
         "experiment", help="simulate one rock-and-rotate experiment (both trials) into a folder",
         description="Simulate both trials of one tube and mixture and write EXP: truth.csv "
         "(trial, side, step, I_s, row profiles), twin.toml (every parameter, seed, version), "
-        "verdict.json and experiment.toml; with --photographs also the photographs in the "
-        "layout `rockrotate analyze` reads.")
+        "verdict.json and experiment.toml; with --photographs (always at the tube rung) also "
+        "the photographs in the layout `rockrotate analyze` reads. The tube rung runs the DEM "
+        "engine (hours for long tubes) and resumes from its last photograph.")
     parser.add_argument("--small-mm", type=float, required=True, help="small bead diameter [mm]")
     parser.add_argument("--large-mm", type=float, required=True, help="large bead diameter [mm]")
     parser.add_argument("--length-cm", type=float, required=True, help="tube length [cm]")
@@ -19,7 +20,8 @@ def add_parser(subparsers):
                         help="rocks per trial (12; 30 at the continuum rung, whose control "
                         "needs ~30 legs to plateau in a 46 cm tube)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
-                        default="continuum", help="model rung (continuum)")
+                        default="continuum",
+                        help="model rung (continuum; periodic is not wired up yet)")
     parser.add_argument("--seed", type=int, default=1, help="seed of every random thing (1)")
     parser.add_argument("--photographs", action="store_true",
                         help="also render photographs (wall layers following the model's "
@@ -30,6 +32,13 @@ def add_parser(subparsers):
                         help="sensor noise [grey levels of 255] (2)")
     parser.add_argument("--tilt-in-image", action="store_true",
                         help="show the tube rocked by its rock angle in the photographs")
+    parser.add_argument("--youngs-mpa", type=float, default=30.0,
+                        help="tube rung: bead Young's modulus [MPa] (30, Table II)")
+    parser.add_argument("--restitution", type=float, default=0.5,
+                        help="tube rung: coefficient of restitution (0.5)")
+    parser.add_argument("--fill", type=float, default=0.5,
+                        help="tube rung: fraction of the packing sites filled (0.5)")
+    parser.add_argument("--threads", type=int, default=2, help="tube rung: engine threads (2)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
@@ -39,29 +48,38 @@ def add_parser(subparsers):
 def run(args) -> int:
     import sys
 
-    from ..experiments import ExperimentSpec, require_fidelity, write_continuum_experiment
+    from ..experiments import (ExperimentSpec, TubeConfig, require_fidelity, tube_experiment,
+                               write_continuum_experiment)
     from ..render import Camera
     from ..sweep import CONTINUUM_ROCKS
 
-    require_fidelity(args.fidelity)
+    require_fidelity(args.fidelity, available=("continuum", "tube"))
     rocks = args.rocks if args.rocks is not None else (
         CONTINUUM_ROCKS if args.fidelity == "continuum" else 12)
     spec = ExperimentSpec(small_mm=args.small_mm, large_mm=args.large_mm,
                           length_cm=args.length_cm, height_cm=args.height_cm,
                           concentration=args.concentration, rocks=rocks,
                           fidelity=args.fidelity, seed=args.seed)
+    photographs = args.photographs or args.fidelity == "tube"
     camera = Camera(px_per_mm=args.px_per_mm, jpeg_quality=args.jpeg_quality,
                     noise_sigma=args.noise, tilt_in_image=args.tilt_in_image,
-                    seed=args.seed) if args.photographs else None
+                    seed=args.seed) if photographs else None
     bar = None
-    if args.photographs and not args.no_progress:
+    if photographs and not args.no_progress:
         from tqdm import tqdm
 
         bar = tqdm(total=2 * rocks, desc="photographs", unit="photo", file=sys.stderr)
+    progress = None if bar is None else bar.update
     try:
-        verdict = write_continuum_experiment(spec, args.out, photographs=args.photographs,
-                                             camera=camera,
-                                             progress=None if bar is None else bar.update)
+        if args.fidelity == "tube":
+            config = TubeConfig(youngs_modulus=args.youngs_mpa * 1e6,
+                                restitution=args.restitution, fill=args.fill,
+                                threads=args.threads)
+            verdict = tube_experiment(spec, args.out, tube_config=config, camera=camera,
+                                      progress=progress)
+        else:
+            verdict = write_continuum_experiment(spec, args.out, photographs=photographs,
+                                                 camera=camera, progress=progress)
     finally:
         if bar is not None:
             bar.close()
