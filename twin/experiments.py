@@ -797,6 +797,10 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     if marker.exists() and marker.read_text(encoding="utf-8") != toml:
         raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
                               "choose another --out")
+    if marker.exists() and (out / "verdict.json").exists():  # finished earlier
+        import json
+
+        return json.loads((out / "verdict.json").read_text(encoding="utf-8"))
     scene = _tube_scene(spec, tube, [bead, bead], tube_config.fill, spec.seed)
     writer = FolderWriter(out, spec)
     checkpoints = out / "checkpoints"

@@ -127,10 +127,13 @@ def _map(function, jobs, *, workers: int, scheduler: str | None):
         return list(pool.map(function, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
 
 
-def run_sweep(specs, out, *, config=None, workers: int = 1, scheduler: str | None = None,
-              progress=None) -> pd.DataFrame:
+def run_sweep(specs, out, *, config=None, tube_config=None, workers: int = 1,
+              scheduler: str | None = None, progress=None) -> pd.DataFrame:
     """Run (or resume) every spec; write ``out/runs/<name>/`` and ``out/summary.csv``.
 
+    All specs share one fidelity: ``continuum`` (``config``: ContinuumConfig) or ``tube``
+    (``tube_config``: :class:`twin.experiments.TubeConfig`; each run is a
+    :func:`twin.experiments.tube_experiment`, mapped over the workers or the cluster).
     Returns the summary table (one row per spec, in order).
     """
     from rockrotate.io.write import write_csv
@@ -141,14 +144,19 @@ def run_sweep(specs, out, *, config=None, workers: int = 1, scheduler: str | Non
     specs = list(specs)
     if not specs:
         raise SimulationError("the sweep has no runs (empty --size-ratios or --lengths-cm)")
-    for spec in specs:
-        require_fidelity(spec.fidelity)
+    fidelities = {spec.fidelity for spec in specs}
+    for fidelity in fidelities:
+        require_fidelity(fidelity, available=("continuum", "tube"))
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SimulationError("the sweep holds the same experiment twice; check --size-ratios "
                               "and --lengths-cm")
-    config = config or ContinuumConfig()
     out = Path(out)
+    if fidelities == {"tube"}:
+        return _tube_sweep(specs, out, tube_config=tube_config, workers=workers,
+                           scheduler=scheduler, progress=progress)
+    _check_one_fidelity(fidelities)
+    config = config or ContinuumConfig()
     parameters = {"continuum": config_dict(config)}
     tomls = [twin_toml(s, {**parameters, "protocol": protocol_parameters(s.rocks)})
              for s in specs]
@@ -191,3 +199,39 @@ def phase_diagram(summary: pd.DataFrame) -> pd.DataFrame:
     """Verdicts as a (size_ratio x length_cm) table, for reports."""
     return summary.pivot_table(index="size_ratio", columns="length_cm", values="verdict",
                                aggfunc="first")
+
+
+def _check_one_fidelity(fidelities) -> None:
+    if len(fidelities) != 1:
+        raise SimulationError(f"a sweep runs one fidelity, got {sorted(fidelities)}")
+
+
+def _tube_run(job) -> dict:
+    """One tube-rung run (resumes or skips what is done); returns its summary row."""
+    from .experiments import TubeConfig, tube_experiment
+
+    spec_dict, config_dict_, run_dir = job
+    spec = ExperimentSpec(**spec_dict)
+    record = tube_experiment(spec, run_dir, tube_config=TubeConfig(**config_dict_))
+    return summary_row(record, Path(run_dir), images=2 * spec.rocks, fidelity="tube")
+
+
+def _tube_sweep(specs, out: Path, *, tube_config, workers, scheduler, progress):
+    from dataclasses import asdict
+
+    from rockrotate.io.write import write_csv
+    from rockrotate.pipeline import SUMMARY_COLUMNS
+
+    from .experiments import TubeConfig
+
+    tube_config = tube_config or TubeConfig()
+    jobs = [(s.to_dict(), asdict(tube_config), str(out / "runs" / s.name)) for s in specs]
+    rows = []
+    for row in _map(_tube_run, jobs, workers=workers, scheduler=scheduler):
+        rows.append(row)
+        if progress is not None:
+            progress(1)
+    summary = pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS) + ["fidelity",
+                                                                          "source"])
+    write_csv(out / "summary.csv", summary)
+    return summary

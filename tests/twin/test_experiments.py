@@ -185,9 +185,10 @@ def test_tube_rung_runs_the_engine_through_the_protocol_and_resumes(tmp_path):
     truth = pd.read_csv(exp / "truth.csv")
     assert len(truth) == 4 and json.loads((exp / "verdict.json").read_text())["verdict"] == \
         verdict["verdict"]
-    # Both trials start from the same packing and the same first rock: identical photographs.
-    first = [(exp / t / "right" / "step_000.jpg").read_bytes() for t in ("rock_rotate",
-                                                                          "control")]
+    # Both trials start from the same packing and the same first rock: identical truth (the
+    # photographs differ only by their sensor-noise seeds).
+    first = [(exp / "truth" / "labels" / t / "right" / "step_000.png").read_bytes()
+             for t in ("rock_rotate", "control")]
     assert first[0] == first[1]
     # Resume after the last photograph of rock_rotate was lost: bitwise the same label image.
     label = exp / "truth" / "labels" / "rock_rotate" / "left" / "step_000.png"

@@ -83,6 +83,20 @@ def test_sweep_cli_and_dem_rungs(tmp_path, capsys):
     assert summary[["small_mm", "large_mm"]].drop_duplicates().values.tolist() == [[3, 5],
                                                                                      [3, 4]]
     assert "4 runs" in capsys.readouterr().err
-    assert main(["sweep", "--fidelity", "tube", "--out", str(tmp_path / "t")]) == 1
+    assert main(["sweep", "--fidelity", "periodic", "--out", str(tmp_path / "t")]) == 1
     assert capsys.readouterr().err.strip() == (
-        "twin: error: --fidelity tube: not available yet: needs the DEM engine")
+        "twin: error: --fidelity periodic: not available yet: needs the DEM engine")
+
+
+@pytest.mark.slow
+def test_tube_rung_sweep_of_one_short_tube(tmp_path):
+    from twin.experiments import TubeConfig
+
+    specs = sweep_specs(pairs=[(3.0, 5.0)], lengths_cm=[6], rocks=2, fidelity="tube")
+    summary = run_sweep(specs, tmp_path / "s", tube_config=TubeConfig(youngs_modulus=3e6,
+                                                                       threads=1))
+    assert list(summary.columns[:len(SUMMARY_COLUMNS)]) == list(SUMMARY_COLUMNS)
+    assert summary.fidelity.tolist() == ["tube"] and summary.verdict.iloc[0] in VERDICTS
+    again = run_sweep(specs, tmp_path / "s", tube_config=TubeConfig(youngs_modulus=3e6,
+                                                                     threads=1))
+    pd.testing.assert_frame_equal(again, summary)  # finished: skipped

@@ -20,13 +20,18 @@ def add_parser(subparsers):
     parser.add_argument("--rocks", type=int, default=None,
                         help="rocks per trial (30 at the continuum rung, else 12)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
-                        default="continuum", help="model rung (continuum)")
+                        default="continuum",
+                        help="model rung (continuum; tube runs the DEM, hours per long tube; "
+                        "periodic is not wired up yet)")
     parser.add_argument("--seed", type=int, default=1, help="seed (1)")
     parser.add_argument("--out", required=True, help="sweep folder (runs/ and summary.csv)")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes for the per-run work (1)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="dask.distributed scheduler to run on instead of local workers")
+    parser.add_argument("--youngs-mpa", type=float, default=30.0,
+                        help="tube rung: bead Young's modulus [MPa] (30, Table II)")
+    parser.add_argument("--threads", type=int, default=2, help="tube rung: engine threads (2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
     return parser
@@ -40,7 +45,7 @@ def run(args) -> int:
     from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
                          sweep_specs)
 
-    require_fidelity(args.fidelity)
+    require_fidelity(args.fidelity, available=("continuum", "tube"))
     pairs = (TABLE_ONE_PAIRS if args.size_ratios is None
              else parse_size_ratios(args.size_ratios, large_mm=args.large_mm))
     lengths = TABLE_ONE_LENGTHS_CM if args.lengths_cm is None else args.lengths_cm
@@ -54,8 +59,14 @@ def run(args) -> int:
 
         bar = tqdm(total=len(specs), desc="runs", unit="run", file=sys.stderr)
     try:
-        summary = run_sweep(specs, args.out, workers=max(1, args.workers),
-                            scheduler=args.scheduler,
+        tube_config = None
+        if args.fidelity == "tube":
+            from ..experiments import TubeConfig
+
+            tube_config = TubeConfig(youngs_modulus=args.youngs_mpa * 1e6,
+                                     threads=args.threads)
+        summary = run_sweep(specs, args.out, tube_config=tube_config,
+                            workers=max(1, args.workers), scheduler=args.scheduler,
                             progress=None if bar is None else bar.update)
     finally:
         if bar is not None:
