@@ -22,14 +22,24 @@ Build a run from arrays, materials, a container and gravity, run it, read it bac
                      gravity=(0.0, 0.0, -9.81),           # vector, callable g(t), or (times, vectors)
                      integration=Integration(dt=1e-5, threads=2))
     sim.run(20000)                                        # raises SimulationError on a guard
+    sim.run(1000, callback=f, every=100)                  # f(sim) every 100 steps
     sim.positions, sim.velocities, sim.angular_velocities  # (N, 3) copies, input order
     sim.radii, sim.species, sim.time, sim.step             # [m], int, [s], steps done
     sim.kinetic_energy()                                   # (translational, rotational) [J]
     sim.contact_pairs()                                    # (P, 2) input indices in contact
     sim.save_checkpoint(path); Simulation.load_checkpoint(path, gravity=...)  # bitwise resume
+    sim.gravity = (times, vectors)                         # change g(t) between runs
+    twin.output.write_dump(path, sim) / write_vtk(path, sim) / DumpWriter(path)  # OVITO, ParaView
 
     scene = reference_scene(20000)       # the bench scene, exactly as gen_init.py
-    sim = scene.simulation(threads=2)    # -> Simulation
+    sim = scene.simulation(threads=2)    # -> Simulation (kwargs replace Integration fields)
+    # also: scenes.random_packing(box=Tube(...), n_large=..., size_ratio=0.4, seed=...),
+    #       scenes.frozen_bead_layer(...) for rough walls, scenes.collision_scene(case)
+
+Steps run in batches inside one Numba call (``Simulation.BATCH``); with threads=1 the
+serial kernels are used. Results are bitwise reproducible for a fixed thread count; beads
+are re-sorted into cell order now and then, which only reorders rows internally (every
+accessor returns input order).
 
 Gravity is evaluated at t(n+1) when the forces of step n -> n+1 are computed. A schedule
 ``(times, vectors)`` [s], [m/s^2] is interpolated linearly per component and held constant
@@ -208,7 +218,7 @@ class Simulation:
         self.box = box
         self.integration = integration
         self.skin = float(skin)
-        self.gravity = gravity if isinstance(gravity, Gravity) else Gravity(gravity)
+        self.gravity = gravity
         self.checkpoint_dir = checkpoint_dir
         self.time = 0.0
         self.step = 0
@@ -291,6 +301,15 @@ class Simulation:
         st.partner[:], st.shear[:], st.wall_shear[:] = saved[0], saved[1], saved[2]
         self._nbr_slot[:] = saved[3]
         self._in_setup = False
+
+    @property
+    def gravity(self) -> Gravity:
+        """g(t) [m/s^2]; assign a vector, a callable or a (times, vectors) schedule."""
+        return self._gravity
+
+    @gravity.setter
+    def gravity(self, spec):
+        self._gravity = spec if isinstance(spec, Gravity) else Gravity(spec)
 
     # ------------------------------------------------------------------ stepping
     def _set_threads(self):

@@ -66,15 +66,17 @@ class Scene:
                           gravity=self.gravity)
 
 
-def reference_rows(n_particles: int) -> list[tuple[int, float, float, float, float, float, float]]:
-    """(id, x, y, z, vx, vy, vz) rows exactly as gen_init.py computes them."""
-    per_layer = _REF_SITES * _REF_SITES
+def reference_rows(n_particles: int, sites: int = _REF_SITES
+                   ) -> list[tuple[int, float, float, float, float, float, float]]:
+    """(id, x, y, z, vx, vy, vz) rows exactly as gen_init.py computes them (``sites`` = 18;
+    other values widen the box at the same lattice spacing, for scaling runs)."""
+    per_layer = sites * sites
     s = _REF_BOX_XY / _REF_SITES
     rng = random.Random(_REF_SEED)
     rows = []
     for n in range(n_particles):
         k, r = divmod(n, per_layer)
-        j, i = divmod(r, _REF_SITES)
+        j, i = divmod(r, sites)
         x, y, z = (i + 0.5) * s, (j + 0.5) * s, (k + 0.5) * s
         vx = rng.uniform(-_REF_VAMP, _REF_VAMP)
         vy = rng.uniform(-_REF_VAMP, _REF_VAMP)
@@ -83,21 +85,26 @@ def reference_rows(n_particles: int) -> list[tuple[int, float, float, float, flo
     return rows
 
 
-def reference_scene(n_particles: int = 20000, *, dt: float = 1.0e-5, threads: int = 1) -> Scene:
+def reference_scene(n_particles: int = 20000, *, dt: float = 1.0e-5, threads: int = 1,
+                    sites: int = _REF_SITES) -> Scene:
     """The bench scene: a loose simple-cubic lattice settling on a wall (bench README).
 
     Box x, y in [0, 0.06) periodic, z in [0, 0.24] with a wall at z = 0 (open top);
     d = 3 mm, the REFERENCE_MATERIAL, g = 9.81 m/s^2 in -z, dt = 1e-5 s (21 % of the
-    Rayleigh time, accepted by the default 25 % limit), skin 0.3 mm.
+    Rayleigh time, accepted by the default 25 % limit), skin 0.3 mm. ``sites`` other than
+    18 widens the box (sites x 3.333 mm) for throughput-versus-N runs; 18 is gen_init.py's.
     """
-    per_layer = _REF_SITES * _REF_SITES
+    if not (isinstance(sites, int) and sites >= 3):
+        raise SimulationError(f"sites must be an int >= 3, got {sites!r}")
+    per_layer = sites * sites
     n_layers = -(-n_particles // per_layer)
     s = _REF_BOX_XY / _REF_SITES
+    side = sites * s
     if n_particles < 1 or (n_layers - 1 + 0.5) * s + _REF_DIAMETER >= _REF_ZHI:
         raise SimulationError(f"n_particles must be in [1, {int(_REF_ZHI / s - 1.5) * per_layer}]"
-                              f" for the reference box, got {n_particles}")
-    rows = np.array(reference_rows(n_particles), dtype=np.float64)
-    box = Box(lo=(0.0, 0.0, 0.0), hi=(_REF_BOX_XY, _REF_BOX_XY, _REF_ZHI),
+                              f" for a box of {sites} x {sites} sites, got {n_particles}")
+    rows = np.array(reference_rows(n_particles, sites), dtype=np.float64)
+    box = Box(lo=(0.0, 0.0, 0.0), hi=(side, side, _REF_ZHI),
               periodic=(True, True, False),
               walls=(Wall(axis=2, position=0.0, side=1, material=REFERENCE_MATERIAL),))
     return Scene(positions=rows[:, 1:4].copy(), radii=np.full(n_particles, 0.5 * _REF_DIAMETER),

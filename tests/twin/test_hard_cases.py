@@ -112,7 +112,7 @@ def test_turn_180_about_the_tube_axis_with_beads_against_an_end_cap(tmp_path):
 @pytest.mark.slow
 def test_pile_at_60_degrees_rests_for_10_s_without_creep_or_energy_gain():
     scene, sim = settled_pile(n=100, seed=2)
-    sim.run(22000)  # settle 0.3 s in all
+    sim.run(122000)  # settle 1.3 s in all (this pile avalanches once, between 0.3 and 0.8 s)
     g = tilted(60.0)
     m = sim.state.mass
 
@@ -129,3 +129,16 @@ def test_pile_at_60_degrees_rests_for_10_s_without_creep_or_energy_gain():
     # elastic energy not counted here is < N * 8/15 Y* sqrt(R*) d^(5/2) ~ 1e-10 J.
     assert energy(sim) <= e0 + 1e-9
     assert sum(sim.kinetic_energy()) <= max(ke0, 1e-12)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.4])
+def test_random_packing_has_no_overlaps_and_the_right_mix(ratio):
+    scene = random_packing(box=TUBE, n_large=20, size_ratio=ratio, materials=[MAT, MAT], seed=9)
+    x, r = scene.positions, scene.radii
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.eye(len(x))
+    assert np.all(d >= r[:, None] + r[None, :] - 1e-15)
+    h = TUBE.side / 2
+    assert np.all(np.abs(x[:, 1:]) <= h - r[:, None]) and np.all(x[:, 0] >= r)
+    small = scene.species == 0
+    if ratio < 1:  # 1:1 by volume
+        assert (r[small] ** 3).sum() == pytest.approx((r[~small] ** 3).sum(), rel=0.01)

@@ -71,3 +71,26 @@ def test_sliding_bead_feels_its_walls_friction(wall, mu):
     assert sim.velocities[0, 0] == pytest.approx(v0 - mu * 9.81 * sim.time, rel=0.03)
     sim.run(4 * half)
     assert sim.velocities[0, 0] == pytest.approx(5.0 / 7.0 * v0, rel=0.01)
+
+
+def test_frozen_bead_roughness_holds_and_traps_a_rolling_bead():
+    # A layer of frozen 3 mm beads on the bottom screen: a free bead launched along x on
+    # it is stopped by the bumps (a flat wall would let it roll for ever without rolling
+    # resistance), and it rests on top of the layer, never inside it.
+    from twin.scenes import frozen_bead_layer
+    t = tube()
+    box = t.to_box()
+    bottom = [w.axis == 2 and w.side == 1 for w in box.walls].index(True)
+    layer = frozen_bead_layer(box=box, wall_index=bottom, diameter=0.003, seed=1, coverage=0.7)
+    assert np.all(layer[:, 2] == -0.009 + 0.0015)
+    free = np.array([[0.015, 0.0, -0.009 + 0.003 + 0.0015 + 1e-3]])
+    x = np.vstack([layer, free])
+    frozen = np.r_[np.ones(len(layer), bool), False]
+    sim = Simulation(x, np.full(len(x), R), materials=MAT, box=t, frozen=frozen,
+                     velocities=np.vstack([np.zeros_like(layer), [[0.05, 0.0, 0.0]]]),
+                     gravity=(0, 0, -9.81), integration=Integration(dt=1e-5))
+    sim.run(30000)
+    np.testing.assert_array_equal(sim.positions[:-1], layer)
+    # in a pocket of the layer: 1 to 1.6 mm above the frozen centres, clear of the wall
+    assert -0.0075 + 0.001 < sim.positions[-1, 2] < -0.0075 + 0.0017
+    assert np.linalg.norm(sim.velocities[-1]) < 1e-4

@@ -22,6 +22,9 @@ def add_parser(subparsers):
                         help="untimed steps before the timed loop (packed phase)")
     parser.add_argument("--size-ratio", type=float, default=1.0,
                         help="< 1: bidisperse variant (1:1 by volume, small/large diameter)")
+    parser.add_argument("--sites", type=int, default=18,
+                        help="lattice sites per box side (18 = the reference scene; more "
+                        "widens the box for N up to 1e5 and beyond)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)
     return parser
@@ -42,7 +45,8 @@ def bed_measures(sim) -> tuple[float, float]:
 
 
 def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
-              dt: float | None = None, warmup: int = 0, size_ratio: float = 1.0) -> dict:
+              dt: float | None = None, warmup: int = 0, size_ratio: float = 1.0,
+              sites: int = 18) -> dict:
     """Build the scene, run ``warmup`` + ``steps`` steps, time the latter; returns the JSON."""
     import time
 
@@ -65,7 +69,7 @@ def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
     if size_ratio < 1.0:
         scene = bidisperse_reference_scene(particles, size_ratio=size_ratio, dt=dt)
     else:
-        scene = reference_scene(particles, dt=dt)
+        scene = reference_scene(particles, dt=dt, sites=sites)
     sim = scene.simulation(threads=threads)
     sim.run(warmup)
     start = time.perf_counter()
@@ -79,13 +83,14 @@ def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
         "particle_steps_per_second": sim.n * steps / seconds if seconds > 0 else 0.0,
         "time_s": sim.time, "h99_m": h, "phi_slab": phi,
         "kinetic_energy_j": et, "rotational_energy_j": er,
-        "rebuilds": sim.n_rebuilds,
+        "rebuilds": sim.n_rebuilds, "sites": sites,
     }
 
 
 def run(args) -> int:
     result = run_bench(particles=args.particles, steps=args.steps, threads=args.threads,
-                       dt=args.dt, warmup=args.warmup, size_ratio=args.size_ratio)
+                       dt=args.dt, warmup=args.warmup, size_ratio=args.size_ratio,
+                       sites=args.sites)
     if args.json:
         print(json.dumps({k: (None if isinstance(v, float) and v != v else v)
                           for k, v in result.items()}))
