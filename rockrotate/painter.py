@@ -29,7 +29,7 @@ Scene model (tube frame, in pixels; nothing here knows about the segmentation)
 - Camera: illumination fall-off (linear across the tube, fixed in the image frame), optional
   wall glare band (a white veil on the wall), white balance, a Gaussian PSF (lens + the
   D200's anti-aliasing filter, ``optics_sigma``, plus ``blur_sigma``), optionally a Bayer
-  mosaic and its demosaicing, the sRGB tone curve,
+  mosaic and its demosaicing, the sRGB tone curve, optionally the camera's unsharp mask,
   Gaussian sensor noise, 8-bit quantisation and optionally a JPEG round trip (4:2:0 chroma).
 
 Truth
@@ -37,8 +37,8 @@ Truth
 ``labels`` (image frame) and ``tube_labels`` (tube frame) hold, for the centre of each pixel,
 the species of the visible front-layer bead (1 = A, small; 2 = B, large) and 0 for voids and
 the shadowed back layer, the tube wall, the background, and pixels that the wall glare helps
-to saturate in every channel (their colour is lost). They come from the geometry alone, before PSF, noise or
-JPEG. A tilted tube is painted directly in the image frame (rotation maps discs to discs),
+to saturate in every channel (their colour is lost). They come from the geometry (and, for
+the glare, the exact linear picture) before PSF, noise or JPEG. A tilted tube is painted directly in the image frame (rotation maps discs to discs),
 so the image-frame labels are exact too; ``tube_labels`` is the same geometry sampled on the
 tube's own pixel grid and does not depend on the tilt.
 """
@@ -192,7 +192,7 @@ HARD_CASES: dict[str, dict] = {
     # a real photograph has several milder defects at once
     "combined": dict(illumination_falloff=0.25, noise_sigma=4.0 / 255.0, jpeg_quality=85,
                      blur_sigma=0.7, white_balance=(1.1, 1.0, 0.9), specular=0.7,
-                     tilt_deg=-8.0, demosaic=True),
+                     tilt_deg=-8.0, demosaic=True, sharpen=0.6),
 }
 
 
@@ -205,7 +205,8 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
                jpeg_quality: int | None = None, blur_sigma: float = 0.0,
                white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0),
                specular: float = 0.35, wall_glare: float = 0.0,
-               optics_sigma: float = _OPTICS_SIGMA, demosaic: bool = False) -> PaintedTube:
+               optics_sigma: float = _OPTICS_SIGMA, demosaic: bool = False,
+               sharpen: float = 0.0) -> PaintedTube:
     """Paint a photograph of a bead-filled tube and its exact per-pixel truth.
 
     Parameters
@@ -253,6 +254,9 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     demosaic : bool
         Sample the picture through an RGGB Bayer mosaic and demosaic it bilinearly (colour
         fringes at edges, as in a camera's own JPEG).
+    sharpen : float
+        Amount of the camera's unsharp mask (radius 1 px) on the tone-mapped picture [-],
+        >= 0: halos at edges.
 
     Returns
     -------
@@ -270,7 +274,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
                 illumination_falloff=illumination_falloff, noise_sigma=noise_sigma,
                 jpeg_quality=jpeg_quality, blur_sigma=blur_sigma,
                 white_balance=tuple(white_balance), specular=specular, wall_glare=wall_glare,
-                optics_sigma=optics_sigma, demosaic=bool(demosaic))
+                optics_sigma=optics_sigma, demosaic=bool(demosaic), sharpen=sharpen)
     _check_args(args)
     # independent streams, so that e.g. noise or tilt never shift the packing
     rng_pack, rng_look, rng_noise = (np.random.default_rng(s)
@@ -355,6 +359,12 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     if demosaic:
         radiance = _bayer_round_trip(radiance)
     encoded = _linear_to_srgb(radiance)
+    if sharpen > 0:
+        import cv2
+        soft = cv2.GaussianBlur(encoded, (0, 0), sigmaX=1.0, sigmaY=1.0,
+                                borderType=cv2.BORDER_REFLECT)
+        encoded += np.float32(sharpen) * (encoded - soft)
+        del soft
     if noise_sigma > 0:
         saturated = radiance >= 1.0          # a saturated photosite reads full scale
         encoded += rng_noise.standard_normal(encoded.shape, dtype=np.float32) * np.float32(
@@ -432,7 +442,8 @@ def _check_args(a: dict) -> None:
         _fail("margin_px", a["margin_px"], "an int >= 0")
     if not (0.0 <= a["illumination_falloff"] < 1.0):
         _fail("illumination_falloff", a["illumination_falloff"], "in [0, 1)")
-    for name in ("noise_sigma", "blur_sigma", "specular", "wall_glare", "optics_sigma"):
+    for name in ("noise_sigma", "blur_sigma", "specular", "wall_glare", "optics_sigma",
+                 "sharpen"):
         if not (a[name] >= 0.0 and math.isfinite(a[name])):
             _fail(name, a[name], "finite and >= 0")
     q = a["jpeg_quality"]

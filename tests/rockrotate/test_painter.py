@@ -54,12 +54,12 @@ def test_level_tube_image_labels_are_the_tube_labels_inside_the_roi(mixed_tube):
 
 
 def test_labels_are_geometry_and_do_not_depend_on_camera_defects(paint, small_tube):
-    # Noise, blur, Bayer mosaic, JPEG, fall-off, cast and highlights change the picture,
-    # never the truth.
+    # Noise, blur, Bayer mosaic, sharpening, JPEG, fall-off, cast and highlights change the
+    # picture, never the truth.
     clean = paint(seed=5, **small_tube)
     spoilt = paint_tube(seed=5, noise_sigma=8 / 255, blur_sigma=1.5, jpeg_quality=60,
                         illumination_falloff=0.4, white_balance=(1.3, 1.0, 0.7), specular=1.6,
-                        demosaic=True, **small_tube)
+                        demosaic=True, sharpen=0.8, **small_tube)
     np.testing.assert_array_equal(clean.labels, spoilt.labels)
     assert not np.array_equal(clean.image, spoilt.image)
     assert spoilt.jpeg_bytes[:2] == b"\xff\xd8"
@@ -144,7 +144,8 @@ def test_streamwise_pattern_puts_the_small_beads_at_the_left_end(paint, small_tu
     assert truth.intensity_of_segregation > 0.42
 
 
-def test_partial_pattern_lies_between_mixed_and_segregated(paint, mixed_tube, segregated_tube, small_tube):
+def test_partial_pattern_lies_between_mixed_and_segregated(paint, mixed_tube, segregated_tube,
+                                                           small_tube):
     partial = paint(seed=1, pattern="partial", **small_tube).truth().intensity_of_segregation
     assert (mixed_tube.truth().intensity_of_segregation + 0.03 < partial
             < segregated_tube.truth().intensity_of_segregation - 0.1)
