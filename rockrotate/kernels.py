@@ -40,7 +40,7 @@ def _classify_pixel(r, g, b, ltab, w_shift, lut, u_lo, u_scale, w_lo, w_scale, s
 
 @njit(**JIT_PARALLEL)
 def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell,
-                  row_counts, labels, write_labels):
+                  row_counts, labels, write_labels, brightness):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
@@ -69,6 +69,8 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
     labels : (n_rows, n_cols) uint8, or (1, 1) when ``write_labels`` is False
         Output label image of the tube frame.
     write_labels : bool
+    brightness : (n_rows, n_cols) float32, or (1, 1)
+        Output with the labels: illumination-corrected log brightness ``w - f``.
 
     Returns
     -------
@@ -100,8 +102,13 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
             if 0 <= row < h and 0 <= col < w:
                 p = (j + 0.5) / n_cols - 0.5
                 shift = c0 + p * (c1 + p * (c2 + p * c3))
-                label = _classify_pixel(rgb[row, col, 0], rgb[row, col, 1], rgb[row, col, 2],
-                                        ltab, shift, lut, u_lo, u_scale, w_lo, w_scale, sat)
+                r = rgb[row, col, 0]
+                g = rgb[row, col, 1]
+                b = rgb[row, col, 2]
+                label = _classify_pixel(r, g, b, ltab, shift, lut, u_lo, u_scale, w_lo, w_scale,
+                                        sat)
+                if write_labels:
+                    brightness[i, j] = (ltab[r] + ltab[g] + ltab[b]) * (1.0 / 3.0) - shift
             else:
                 miss += 1
             if label > 0:
@@ -114,7 +121,7 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
 
 @njit(**JIT_PARALLEL)
 def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
-              shade_floor, core_means, core_precision, bright, lut):
+              shade_floor, core_means, core_precision, bright, by_angle, lut):
     """Fill ``lut`` (nu, nu, nw) with a label per bin of ``(u1, u2, w)``.
 
     When ``shade_floor[0]`` is finite (two distinct hues), the bin takes the colour, A or B,
@@ -140,7 +147,9 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
         ``[flag, floor_a, floor_b]``: flag finite selects the two-hue rule.
     core_means : (2, 2) float64, core_precision : (2, 2) float64, bright : float
         Two-hue rule: bins with ``w <= bright`` take the hue of the nearer core (A first) in
-        the pooled metric; brighter bins (highlights) the more probable colour.
+        the pooled metric; brighter bins (highlights) the more probable colour, or, when
+        ``by_angle``, the core whose chromaticity direction from neutral is nearer (a
+        highlight mixes a bead's colour with the light's, moving it towards neutral).
     lut : (nu, nu, nw) uint8
         Output.
     """
@@ -207,6 +216,12 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                             else:
                                 mb += math.exp(log_norms_u[k] - 0.5 * m - top)
                         side_bright = 1 if ma >= mb else 2
+                        if by_angle:
+                            na = math.hypot(core_means[0, 0], core_means[0, 1])
+                            nb = math.hypot(core_means[1, 0], core_means[1, 1])
+                            ca = (x0 * core_means[0, 0] + x1 * core_means[0, 1]) / na
+                            cb = (x0 * core_means[1, 0] + x1 * core_means[1, 1]) / nb
+                            side_bright = 1 if ca >= cb else 2
                         e0 = x0 - core_means[0, 0]
                         e1 = x1 - core_means[0, 1]
                         f0 = x0 - core_means[1, 0]
@@ -224,3 +239,119 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                     if mass[2] > mass[label]:
                         label = 2
                 lut[a, b, c] = label
+
+
+@njit(**JIT)
+def gmm_log_resp(x, means, precisions, log_norms, log_r):
+    """Log responsibilities of a Gaussian mixture, in place; returns the mean log-likelihood.
+
+    x : (N, D) float64 points; means : (K, D); precisions : (K, D, D);
+    log_norms : (K,) ``log weight - 0.5 log det(2 pi cov)``; log_r : (N, K) output.
+    """
+    n, d = x.shape
+    k_count = means.shape[0]
+    total = 0.0
+    diff = np.empty(d)
+    for i in range(n):
+        top = -1e300
+        for k in range(k_count):
+            for a in range(d):
+                diff[a] = x[i, a] - means[k, a]
+            m = 0.0
+            for a in range(d):
+                acc = 0.0
+                for b in range(d):
+                    acc += precisions[k, a, b] * diff[b]
+                m += diff[a] * acc
+            s = log_norms[k] - 0.5 * m
+            log_r[i, k] = s
+            if s > top:
+                top = s
+        acc = 0.0
+        for k in range(k_count):
+            acc += math.exp(log_r[i, k] - top)
+        ll = top + math.log(acc)
+        for k in range(k_count):
+            log_r[i, k] -= ll
+        total += ll
+    return total / max(n, 1)
+
+
+@njit(**JIT)
+def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
+    """Weighted EM for a Gaussian mixture, in place on ``means``, ``covs``, ``weights``.
+
+    x : (N, D) points with multiplicities counts : (N,); reg : (D,) added to each
+    covariance diagonal. Returns the number of iterations run.
+    """
+    n, d = x.shape
+    k_count = means.shape[0]
+    log_r = np.empty((n, k_count))
+    precisions = np.empty((k_count, d, d))
+    log_norms = np.empty(k_count)
+    prev = -1e300
+    it = 0
+    for it in range(1, n_iter + 1):
+        for k in range(k_count):
+            precisions[k] = np.linalg.inv(covs[k])
+            sign, logdet = np.linalg.slogdet(covs[k])
+            log_norms[k] = math.log(weights[k]) - 0.5 * (logdet + d * math.log(2 * math.pi))
+        total = 0.0
+        # E step
+        diff = np.empty(d)
+        for i in range(n):
+            top = -1e300
+            for k in range(k_count):
+                for a in range(d):
+                    diff[a] = x[i, a] - means[k, a]
+                m = 0.0
+                for a in range(d):
+                    acc = 0.0
+                    for b in range(d):
+                        acc += precisions[k, a, b] * diff[b]
+                    m += diff[a] * acc
+                s = log_norms[k] - 0.5 * m
+                log_r[i, k] = s
+                if s > top:
+                    top = s
+            acc = 0.0
+            for k in range(k_count):
+                acc += math.exp(log_r[i, k] - top)
+            ll = top + math.log(acc)
+            for k in range(k_count):
+                log_r[i, k] = math.exp(log_r[i, k] - ll) * counts[i]
+            total += ll * counts[i]
+        # M step from sums accumulated in one pass over the points
+        count_total = 0.0
+        nk = np.full(k_count, 1e-9)
+        sx = np.zeros((k_count, d))
+        sxx = np.zeros((k_count, d, d))
+        for i in range(n):
+            count_total += counts[i]
+            for k in range(k_count):
+                r = log_r[i, k]
+                nk[k] += r
+                for a in range(d):
+                    sx[k, a] += r * x[i, a]
+                    for b in range(a, d):
+                        sxx[k, a, b] += r * x[i, a] * x[i, b]
+        for k in range(k_count):
+            for a in range(d):
+                means[k, a] = sx[k, a] / nk[k]
+            for a in range(d):
+                for b in range(a, d):
+                    c = sxx[k, a, b] / nk[k] - means[k, a] * means[k, b]
+                    covs[k, a, b] = c
+                    covs[k, b, a] = c
+                covs[k, a, a] += reg[a]
+            weights[k] = max(nk[k] / count_total, 1e-4)
+        wsum = 0.0
+        for k in range(k_count):
+            wsum += weights[k]
+        for k in range(k_count):
+            weights[k] /= wsum
+        mean_ll = total / count_total
+        if abs(mean_ll - prev) < tol:
+            break
+        prev = mean_ll
+    return it

@@ -25,8 +25,8 @@ from .tube import TubeGeometry, find_tube, tube_from_roi
 
 __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
 
-SAMPLE_PIXELS = 12_000   # tube pixels drawn to fit the colour model [-]
-_SIZE_WINDOWS = 4        # tube windows used to tell the small beads from the large ones
+SAMPLE_PIXELS = 8_000   # tube pixels drawn to fit the colour model [-]
+_SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones
 
 
 @dataclass(frozen=True)
@@ -187,7 +187,7 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str) -> _Sample:
 
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
-                        grid=(1, 1), labels: bool = False):
+                        grid=(1, 1), labels: bool = False, brightness: bool = False):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -200,6 +200,8 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     grid : (rows, cols)
     labels : bool
         Also return the tube-frame label image.
+    brightness : bool
+        Also return (after the labels) the illumination-corrected log brightness image.
 
     Returns
     -------
@@ -216,10 +218,13 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], 0.0])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
     out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
+    bright = np.zeros(tube.shape if labels else (1, 1), dtype=np.float32)
     classify_tube(rgb, ltab, frame, poly_matrix(coef), lut, axes, int(np.iinfo(rgb.dtype).max),
-                  row_cell, col_cell, row_counts, out, labels)
+                  row_cell, col_cell, row_counts, out, labels, bright)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     counts = np.add.reduceat(row_counts, edges, axis=0)
+    if brightness:
+        return counts[..., 0], counts[..., 1], out, bright
     return counts[..., 0], counts[..., 1], (out if labels else None)
 
 
@@ -245,37 +250,23 @@ def _lit_face_area(mask, w) -> tuple[float, int]:
     return float(np.median(areas)), int(areas.size)
 
 
-def _window_brightness(rgb, sub: TubeGeometry, coef) -> NDArray[np.float32]:
-    """Illumination-corrected log brightness of a tube window, smoothed (sigma 1 px)."""
-    import cv2
-
-    from .segment import _design
-
-    n_rows, n_cols = sub.shape
-    ii, jj = np.meshgrid(np.arange(n_rows) + 0.5, np.arange(n_cols) + 0.5, indexing="ij")
-    xy = sub.tube_to_image(np.stack([ii.ravel(), jj.ravel()], axis=1))
-    col = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, rgb.shape[1] - 1)
-    row = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, rgb.shape[0] - 1)
-    w = features(rgb[row, col])[:, 2]
-    pq = np.stack([jj.ravel() / n_cols - 0.5, ii.ravel() / n_rows - 0.5], axis=1)
-    w = (w - _design(pq) @ coef).reshape(n_rows, n_cols).astype(np.float32)
-    return cv2.GaussianBlur(w, (0, 0), 1.0)
-
-
 def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
     """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+    import cv2
+
     faces = {1: [], 2: []}
     for prep in prepared:
         tube = prep.tube
-        width = min(tube.length_px, max(64, int(120_000 / max(tube.height_px, 1))))
+        width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
         starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
         for start in np.unique(starts):
             sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
                                angle_deg=tube.angle_deg, length_px=width,
                                height_px=tube.height_px)
             coef = _sub_field(prep.sample.coef, tube, start, width)
-            _, _, lab = classify_tube_frame(prep.rgb, sub, model, coef, labels=True)
-            w = _window_brightness(prep.rgb, sub, coef)
+            _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
+                                               brightness=True)
+            w = cv2.GaussianBlur(w, (0, 0), 1.0)
             for k in (1, 2):
                 area, count = _lit_face_area(lab == k, w)
                 if count >= 5:

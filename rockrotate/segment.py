@@ -11,16 +11,22 @@ leave ``u`` alone; a white-balance cast shifts ``u`` by a constant.
 Model
 -----
 A Gaussian mixture of ``K`` components in ``(u1, u2, w - f(p, q))``, where ``f`` is a smooth
-illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q`` across, both in
-[-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
-correction). Components whose distributions overlap (Bhattacharyya coefficient >=
-``MERGE_OVERLAP``) are one colour: a bead's lit face, its shaded rim and its highlight form one
-continuous cloud, while the shadowed beads of the layer behind and the voids sit apart, darker by
-a gap. The two heaviest colour groups are the bead colours A and B; every other group, any
-clipped pixel and any colour far from every component (squared Mahalanobis distance >
-``MAX_MAHALANOBIS``) is "neither". Without given colours A is the group whose blobs are smaller
-(median of the distance-transform maxima of its mask); with ``colors`` the groups are matched to
-the nominal colours after fitting one gain per channel (which absorbs a white-balance cast).
+illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q`` across, both
+in [-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
+correction, Huber-robust). The heaviest component and the heaviest one unlike it (another hue,
+or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the bead colours;
+when that second one is only the first's shadow (same hue, a shadow's gap darker, far lighter)
+the beads have one colour. Other components join a core when they are its own shading or
+highlight; the rest are "neither" (the shadowed layer of beads behind, voids).
+
+With two distinct hues each pixel takes the hue of the nearer core (pooled chromaticity
+metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
+brighter than both cores, go to the more probable colour), and is "neither" below that hue's
+shade floor, found by minimum-error thresholding of the hue's brightness histogram (Kittler &
+Illingworth). With hues too alike (black and white, say) each pixel takes the class of largest
+posterior mass. Clipped pixels are neither. Without given colours A is the colour whose lit
+bead faces are smaller; with ``colors`` the colours are matched to the nominal ones after
+fitting one gain per channel (which absorbs a white-balance cast).
 
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
@@ -46,10 +52,10 @@ __all__ = ["ColourModel", "calibrate", "log_table", "features", "lookup_table", 
 
 EPS = 1e-3                 # linear-light offset before the log [-] (~3/255 in sRGB)
 N_COMPONENTS = 6           # mixture components [-]
-CORE_VALLEY = 0.8          # density ratio above which two components are one cloud [-]
 CHROMA_DISTINCT = 3.0      # chromaticity distance of two different hues [Mahalanobis]
 SHADOW_GAP = (1.0, 3.2)    # log-brightness gap of a colour's own shadow below it [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
+SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
@@ -281,61 +287,48 @@ def _lookup_table_cached(model):
 
 
 def _core_rule(model: ColourModel):
-    """Core means (2, 2), pooled chromaticity precision (2, 2) and the highlight level."""
+    """Core means (2, 2), pooled chromaticity precision (2, 2), the highlight level and
+    whether highlights are assigned by hue direction."""
     arr = model.arrays
     if model.cores is None:
-        return np.zeros((2, 2)), np.eye(2), np.inf
+        return np.zeros((2, 2)), np.eye(2), np.inf, False
     ka, kb = model.cores
     mu = np.ascontiguousarray(arr["means"][[ka, kb], :2])
     pooled = 0.5 * (arr["covs"][ka, :2, :2] + arr["covs"][kb, :2, :2])
     bright = float(max(arr["means"][ka, 2], arr["means"][kb, 2]) + 0.5 * SHADE_RANGE)
-    return mu, np.ascontiguousarray(np.linalg.inv(pooled)), bright
+    # highlights by direction from neutral when both colours are clearly saturated
+    by_angle = bool(np.hypot(mu[:, 0], mu[:, 1]).min() >= SATURATED)
+    return mu, np.ascontiguousarray(np.linalg.inv(pooled)), bright, by_angle
 
 
 # --------------------------------------------------------------------------- mixture fitting
 def _log_resp(x, means, covs, weights):
-    """Log responsibilities (N, K) and per-sample log-likelihood (N,)."""
-    n, k = x.shape[0], means.shape[0]
+    """Log responsibilities (N, K) and the mean log-likelihood of the samples."""
+    from .kernels import gmm_log_resp
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
     dim = x.shape[1]
-    prec = np.linalg.inv(covs)
+    prec = np.ascontiguousarray(np.linalg.inv(covs))
     _, logdet = np.linalg.slogdet(covs)
-    logp = np.empty((n, k))
-    for j in range(k):
-        d = x - means[j]
-        logp[:, j] = (math.log(weights[j]) - 0.5 * logdet[j]
-                      - 0.5 * np.einsum("ni,ij,nj->n", d, prec[j], d)
-                      - 0.5 * dim * math.log(2 * math.pi))
-    top = logp.max(axis=1, keepdims=True)
-    ll = top[:, 0] + np.log(np.exp(logp - top).sum(axis=1))
-    return logp - ll[:, None], ll
+    log_norms = np.log(weights) - 0.5 * (logdet + dim * math.log(2 * math.pi))
+    log_r = np.empty((x.shape[0], means.shape[0]))
+    mean_ll = gmm_log_resp(x, np.ascontiguousarray(means, dtype=np.float64), prec, log_norms,
+                           log_r)
+    return log_r, mean_ll
 
 
 _REG = np.diag([2e-3, 2e-3, 2e-3])   # covariance floor [log units^2]: quantisation, noise
 
 
-def _em(x, counts, means, covs, weights, n_iter, tol=1e-6):
-    """Weighted EM on points ``x`` (N, 3) with multiplicities ``counts`` (N,)."""
-    prev = -np.inf
-    total_count = counts.sum()
-    for _ in range(n_iter):
-        log_r, ll = _log_resp(x, means, covs, weights)
-        r = np.exp(log_r) * counts[:, None]
-        nk = r.sum(axis=0) + 1e-9
-        weights = nk / nk.sum()
-        means = (r.T @ x) / nk[:, None]
-        for j in range(means.shape[0]):
-            d = x - means[j]
-            covs[j] = (r[:, j, None] * d).T @ d / nk[j] + _REG
-        # drop-out guard: a starved component is re-seeded at the worst-explained point
-        for j in np.flatnonzero(weights < 1e-4):
-            means[j] = x[int(np.argmin(ll))]
-            covs[j] = np.diag([0.05, 0.05, 0.05])
-            weights[j] = 1e-3
-        weights = weights / weights.sum()
-        total = float((ll * counts).sum() / total_count)
-        if abs(total - prev) < tol:
-            break
-        prev = total
+def _em(x, counts, means, covs, weights, n_iter, tol=1e-5):
+    """Weighted EM on points ``x`` (N, 3) with multiplicities ``counts`` (N,) (Numba)."""
+    from .kernels import gmm_em
+
+    means = np.ascontiguousarray(means, dtype=np.float64).copy()
+    covs = np.ascontiguousarray(covs, dtype=np.float64).copy()
+    weights = np.ascontiguousarray(weights, dtype=np.float64).copy()
+    gmm_em(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(counts, np.float64),
+           means, covs, weights, np.diag(_REG).copy(), int(n_iter), float(tol))
     return means, covs, weights
 
 
@@ -369,13 +362,19 @@ def _kmeans_pp(x, counts, k, rng):
     return centres, np.array(covs), weights / weights.sum()
 
 
+_EM_BIN = (0.15, 0.15, 0.08)   # bin size of the points the mixture is fitted to (u1, u2, w)
+
+
 def _binned(x):
-    """Collapse points onto the look-up-table grid: bin means (B, 3) and counts (B,)."""
-    u_scale, w_scale = N_U / (U_HI - U_LO), N_W / (W_HI - W_LO)
-    i1 = np.clip(((x[:, 0] - U_LO) * u_scale).astype(np.int64), 0, N_U - 1)
-    i2 = np.clip(((x[:, 1] - U_LO) * u_scale).astype(np.int64), 0, N_U - 1)
-    i3 = np.clip(((x[:, 2] - W_LO) * w_scale).astype(np.int64), 0, N_W - 1)
-    key = (i1 * N_U + i2) * N_W + i3
+    """Collapse points onto a grid of ``_EM_BIN`` cells: bin means (B, 3) and counts (B,).
+
+    The cells are finer than any component (the covariance floor alone is 0.045 wide), so the
+    fit sees the same distribution from far fewer points.
+    """
+    idx = np.floor(x / np.asarray(_EM_BIN)).astype(np.int64)
+    idx -= idx.min(axis=0)
+    span = idx.max(axis=0) + 1
+    key = (idx[:, 0] * span[1] + idx[:, 1]) * span[2] + idx[:, 2]
     uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     sums = np.stack([np.bincount(inverse, weights=x[:, d], minlength=uniq.size)
                      for d in range(3)], axis=1)
@@ -427,14 +426,14 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
     for round_ in range(rounds):
         means, covs, weights = _em(x, counts, means, covs, weights,
-                                   n_iter=80 if round_ == 0 else 30)
+                                   n_iter=60 if round_ == 0 else 20)
         for s in samples:
             log_r, _ = _log_resp(corrected(s), means, covs, weights)
             # the first image's field has no constant (the mixture's w is relative to it)
             s.coef = _fit_field(s.feat, s.design, log_r, means, covs,
                                 fixed_constant=(s is samples[0]))
         x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
-    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=40)
+    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=30)
     return means, covs, weights
 
 
@@ -451,36 +450,6 @@ def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
 
 
 # --------------------------------------------------------------------------- labelling
-def _bhattacharyya(m1, c1, m2, c2) -> float:
-    c = 0.5 * (c1 + c2)
-    d = m1 - m2
-    term = 0.125 * d @ np.linalg.solve(c, d)
-    _, ld = np.linalg.slogdet(c)
-    _, l1 = np.linalg.slogdet(c1)
-    _, l2 = np.linalg.slogdet(c2)
-    return float(math.exp(-(term + 0.5 * (ld - 0.5 * (l1 + l2)))))
-
-
-def _groups(means, covs) -> list[list[int]]:
-    k = means.shape[0]
-    parent = list(range(k))
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i in range(k):
-        for j in range(i + 1, k):
-            if _bhattacharyya(means[i], covs[i], means[j], covs[j]) >= MERGE_OVERLAP:
-                parent[find(i)] = find(j)
-    out: dict[int, list[int]] = {}
-    for i in range(k):
-        out.setdefault(find(i), []).append(i)
-    return list(out.values())
-
-
 def _lit_colour(means, weights, members) -> NDArray:
     """Typical sRGB colour (3,) in [0, 1] of a group: its brightest-heavy component mean."""
     m = means[members]
@@ -530,39 +499,32 @@ def _match_pinned(lit_1, lit_2, nominal_a, nominal_b) -> bool:
     return cost(lit_1, lit_2) <= cost(lit_2, lit_1)
 
 
-def _valley_ratio(i, j, means, covs, weights, n=25) -> float:
-    """Lowest mixture density on the segment between two means over the lower end density."""
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    x = means[i] * (1 - t) + means[j] * t
-    _, ll = _log_resp(x, means, covs, weights)
-    d = np.exp(ll - ll.max())
-    return float(d.min() / max(min(d[0], d[-1]), 1e-300))
+def _chroma_distance(m1, c1, m2, c2) -> float:
+    d = m1[:2] - m2[:2]
+    return float(math.sqrt(d @ np.linalg.solve(c1[:2, :2] + c2[:2, :2], d)))
 
 
-def _cores(means, covs, weights) -> list[list[int]]:
-    """Colour clouds: components joined when the mixture has no valley between them."""
+def _colour_clusters(means, covs, members=None) -> list[list[int]]:
+    """Components chained by "same hue, brightness within SHADE_RANGE": one bead colour's
+    lit face and rim may be split over several components."""
     k = means.shape[0]
+    members = list(range(k)) if members is None else [int(m) for m in members]
     parent = list(range(k))
 
     def find(i):
         while parent[i] != i:
-            parent[i] = parent[parent[i]]
             i = parent[i]
         return i
 
-    for i in range(k):
-        for j in range(i + 1, k):
-            if _valley_ratio(i, j, means, covs, weights) >= CORE_VALLEY:
+    for i in members:
+        for j in members:
+            if j > i and (_chroma_distance(means[i], covs[i], means[j], covs[j]) < CHROMA_DISTINCT
+                    and abs(means[i][2] - means[j][2]) < SHADE_RANGE):
                 parent[find(i)] = find(j)
     out: dict[int, list[int]] = {}
-    for i in range(k):
+    for i in members:
         out.setdefault(find(i), []).append(i)
-    return sorted(out.values(), key=lambda g: -weights[g].sum())
-
-
-def _chroma_distance(m1, c1, m2, c2) -> float:
-    d = m1[:2] - m2[:2]
-    return float(math.sqrt(d @ np.linalg.solve(c1[:2, :2] + c2[:2, :2], d)))
+    return list(out.values())
 
 
 def _label_components(means, covs, weights, colors, x=None):
@@ -577,10 +539,17 @@ def _label_components(means, covs, weights, colors, x=None):
     (a highlight). Darker ones (shadowed beads behind, voids) and ones between two bead
     colours of the same chromaticity (e.g. a grey between black and white beads) are neither.
     """
-    order = [int(k) for k in np.argsort(-weights)]
-    k1 = order[0]
+    # bead colours are tight in chromaticity (one albedo); broad components are mixtures of
+    # edges, glare or shadow and never a core
+    spread = np.array([math.sqrt(np.linalg.eigvalsh(c[:2, :2]).max()) for c in covs])
+    tight = spread <= max(0.4, 3.0 * spread.min())
+    clusters = _colour_clusters(means, covs, np.flatnonzero(tight))
+    mass = [float(weights[c].sum()) for c in clusters]
+    order = [clusters[i] for i in np.argsort(mass)[::-1]]
+    k1 = max(order[0], key=lambda k: weights[k])
     k2 = None
-    for k in order[1:]:
+    for cluster in order[1:]:
+        k = max(cluster, key=lambda j: weights[j])
         same_hue = _chroma_distance(means[k], covs[k], means[k1], covs[k1]) < CHROMA_DISTINCT
         if not same_hue or abs(means[k][2] - means[k1][2]) >= SHADOW_GAP[0]:
             k2 = k

@@ -245,7 +245,7 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     import cv2
 
     usable = 0.9 * length
-    n_pos = int(min(max(usable, 16), 4096))
+    n_pos = int(min(max(usable, 16), 1024))
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
     dt = 0.25
     t = np.arange(-search_px, search_px + dt / 2, dt)

@@ -74,7 +74,7 @@ def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
 
 
 def _decode(path: Path, data: bytes, reduce: int) -> NDArray:
-    import cv2
+    import cv2  # noqa: F811
 
     if reduce == 1:
         flags = cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR | cv2.IMREAD_IGNORE_ORIENTATION
@@ -91,12 +91,18 @@ def _decode(path: Path, data: bytes, reduce: int) -> NDArray:
                               f"image file)")
     if _looks_truncated(data):
         raise RockrotateError(f"{path}: truncated JPEG (no end-of-image marker)")
+    import cv2
+
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
+    elif image.shape[2] == 4 and image.dtype in (np.uint8, np.uint16):
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)  # alpha dropped
     elif image.shape[2] == 4:
-        image = image[:, :, 2::-1]  # BGRA -> RGB, alpha dropped
+        image = image[:, :, 2::-1]
+    elif image.shape[2] == 3 and image.dtype in (np.uint8, np.uint16):
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)  # BGR -> RGB, here only
     elif image.shape[2] == 3:
-        image = image[:, :, ::-1]  # BGR -> RGB, here only
+        image = image[:, :, ::-1]
     else:
         image = np.repeat(image[:, :, :1], 3, axis=2)
     if image.dtype == np.uint8 or image.dtype == np.uint16:
