@@ -25,7 +25,8 @@ import pandas as pd
 
 from .config import VerdictRules
 from .errors import RockrotateError
-from .series import SIDES, TRIALS, Plateau, detect_plateau, split_series, t_quantile
+from .series import (OWN_AUTOCORRELATION_STEPS, SIDES, TRIALS, Plateau, detect_plateau,
+                     pooled_autocorrelation, split_series, t_quantile)
 
 VERDICTS = ("mixed", "segregated", "boundary", "inconclusive")
 
@@ -215,6 +216,18 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
             confidence=conf)
     plateaus = {t: {s: plateaus[t][s] for s in SIDES if s in plateaus[t]}
                 for t in TRIALS if t in plateaus}
+    # Short windows cannot estimate their own step-to-step correlation: they share the
+    # experiment's pooled estimate (series.pooled_autocorrelation).
+    windows = {(t, s): series[(t, s)]["intensity_of_segregation"].to_numpy()[p.start_index:]
+               for t, sides in plateaus.items() for s, p in sides.items()}
+    pooled = pooled_autocorrelation(list(windows.values()))
+    for (trial, side), window in windows.items():
+        if window.size < OWN_AUTOCORRELATION_STEPS:
+            rows = series[(trial, side)]
+            plateaus[trial][side] = detect_plateau(
+                rows["intensity_of_segregation"].to_numpy(), rows["step"].to_numpy(),
+                max_fraction=rules.max_truncation_fraction,
+                min_steps=rules.min_plateau_steps, confidence=conf, autocorrelation=pooled)
 
     def result(verdict, reference=None):
         return Verdict(verdict=verdict, reasons=tuple(reasons), plateaus=plateaus,

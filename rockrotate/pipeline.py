@@ -51,7 +51,8 @@ def _measure_path(path: str) -> dict:
         lacey = getattr(m, "lacey", None)
         out["lacey_index"] = float(lacey) if lacey is not None else np.nan
         return out
-    except (RockrotateError, OSError, ValueError) as error:
+    except (RockrotateError, OSError, ValueError, ArithmeticError, RuntimeWarning) as error:
+        # RuntimeWarning: numerical trouble that a strict warning filter turned into an error
         return {"error": " ".join(str(error).split()) or type(error).__name__}
 
 
@@ -267,7 +268,7 @@ def _overlays(table: pd.DataFrame, config: AnalysisConfig, calibration) -> list:
             out.append((f"{row['trial']}/{row['side']} step {row['step']} "
                         f"({Path(row['path']).name}): I_s = {m.intensity_of_segregation:.3f}",
                         render_overlay(image, m)))
-        except (RockrotateError, OSError, ValueError) as error:
+        except (RockrotateError, OSError, ValueError, ArithmeticError, RuntimeWarning) as error:
             out.append((f"{row['path']}: no overlay ({error})",
                         np.full((8, 64, 3), 255, np.uint8)))
     return out
@@ -290,16 +291,17 @@ def _calibrate(folder: Path, paths: list[str], config: AnalysisConfig, problems:
             pass  # the measurement pass names the file
     if not sample:
         raise RockrotateError(f"{folder}: none of the calibration images could be read")
+    trouble = (RockrotateError, ValueError, ArithmeticError, RuntimeWarning)
     try:
         return calibrate(list(sample.values()), colors=config.colors)
-    except (RockrotateError, ValueError):
+    except trouble:
         pass
     usable = []
     for path, image in sample.items():
         try:
             calibrate([image], colors=config.colors)
             usable.append(image)
-        except (RockrotateError, ValueError) as error:
+        except trouble as error:
             problems.append(f"{path}: left out of the colour calibration "
                             f"({' '.join(str(error).split()) or type(error).__name__})")
     if not usable:

@@ -22,6 +22,7 @@ from .series import SIDES, TRIALS, check_table, t_quantile
 
 TRIAL_COLOURS = {"rock_rotate": "#1f77b4", "control": "#d62728"}
 SIDE_STYLES = {"left": "-", "right": "--"}
+MAX_PROBLEMS_SHOWN = 25  # report.html lists this many problems; verdict.json has all
 VERDICT_COLOURS = {"mixed": "#2ca02c", "segregated": "#d62728", "boundary": "#ff7f0e",
                    "inconclusive": "#7f7f7f"}
 
@@ -249,8 +250,11 @@ def render_report_html(*, title: str, verdict: Mapping[str, Any], metadata: Mapp
                                          for r in verdict.get("reasons", [])) + "</ul>"]
     problems = list(problems)
     if problems:
-        parts.append("<h2>Problems</h2><ul>" + "".join(f"<li>{html.escape(p)}</li>"
-                                                       for p in problems) + "</ul>")
+        shown = problems[:MAX_PROBLEMS_SHOWN]
+        more = (f"<li>... and {len(problems) - len(shown)} more (all in verdict.json)</li>"
+                if len(problems) > len(shown) else "")
+        parts.append(f"<h2>Problems ({len(problems)})</h2><ul>"
+                     + "".join(f"<li>{html.escape(p)}</li>" for p in shown) + more + "</ul>")
     for caption, png in figures.items():
         parts.append(f"<h2>{html.escape(caption)}</h2>{_img(png, caption)}")
     plateau_rows = [(trial, side, p["mean"], p["uncertainty"], p["start_step"], p["steps"],

@@ -33,8 +33,14 @@ TRIALS = ("rock_rotate", "control")
 SIDES = ("left", "right")
 #: Lag-1 autocorrelation is clipped to this value so n_eff stays >= m / 39 [-].
 MAX_AUTOCORRELATION = 0.95
-#: A linear trend explaining at least this share of a plateau window's variance is real [-].
+#: A linear trend explaining at least this share of a plateau window's variance is real [-],
+#: judged only on windows of at least TREND_MIN_STEPS steps: for m independent values
+#: P(R^2 >= 0.9) is 5 % at m = 4 but 0.4 % at m = 6 (R^2 ~ Beta(1/2, (m - 2)/2)).
 TREND_EXPLAINED = 0.9
+TREND_MIN_STEPS = 6
+#: Windows at least this long estimate their own lag-1 autocorrelation; shorter ones use the
+#: experiment's pooled estimate (:func:`pooled_autocorrelation`) [-].
+OWN_AUTOCORRELATION_STEPS = 20
 TABLE_COLUMNS = ("trial", "side", "step", "intensity_of_segregation")
 
 
@@ -79,6 +85,37 @@ def lag1_autocorrelation(x: ArrayLike) -> float:
         return 0.0
     r = float(dev[:-1] @ dev[1:]) / denom
     r = r + (1.0 + 4.0 * r) / m
+    return float(min(max(r, 0.0), MAX_AUTOCORRELATION))
+
+
+def pooled_autocorrelation(windows: list) -> float:
+    """One lag-1 autocorrelation from several short windows (e.g. an experiment's plateaus).
+
+    Each window is centred on its own mean; the lag-1 products and the squares are summed
+    over all windows, so 4 series of 5 steps give one estimate from 16 pairs instead of four
+    from 4. The mean-removal bias is corrected with the harmonic mean window length m_h:
+    r + (1 + 4 r) / m_h (Kendall 1954) for m_h >= 10, the exact white-noise part r + 1 / m_h
+    for shorter windows; the result is clipped to [0, 0.95]. Pooling
+    assumes the noise has the same step-to-step memory in every series: the same cameras,
+    beads and protocol produce them.
+    """
+    num = den = 0.0
+    inverse = []
+    for w in windows:
+        w = np.asarray(w, dtype=float)
+        if w.size < 3:
+            continue
+        dev = w - w.mean()
+        num += float(dev[:-1] @ dev[1:])
+        den += float(dev @ dev)
+        inverse.append(1.0 / w.size)
+    if den <= 0.0 or not inverse:
+        return 0.0
+    r = num / den
+    inv_m = float(np.mean(inverse))
+    # Kendall's r + (1 + 4 r) / m is first order in 1/m and overshoots for m < 10 (at m = 4
+    # it turns r = 0.12 into 0.46); there only the exact white-noise bias -1/m is removed.
+    r += (1.0 + 4.0 * r) * inv_m if inv_m <= 0.1 else inv_m
     return float(min(max(r, 0.0), MAX_AUTOCORRELATION))
 
 
@@ -166,7 +203,8 @@ class Plateau:
 
 def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
                    max_fraction: float = 0.5, min_steps: int = 4,
-                   confidence: float = 0.95) -> Plateau:
+                   confidence: float = 0.95,
+                   autocorrelation: float | None = None) -> Plateau:
     """Find the plateau of one I_s series and its autocorrelation-aware uncertainty.
 
     Parameters
@@ -181,6 +219,9 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
         Minimum plateau length; shorter series raise.
     confidence : float, optional
         Level of the test for a significant linear drift inside the plateau window [-].
+    autocorrelation : float, optional
+        Lag-1 autocorrelation to use instead of estimating it from this window (e.g. the
+        pooled :func:`pooled_autocorrelation` of an experiment's series) [-].
 
     Returns
     -------
@@ -210,7 +251,8 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
     t = np.arange(m, dtype=float) - (m - 1) / 2.0
     slope = float(t @ (tail - mean)) / float(t @ t)
     residual = tail - mean - slope * t
-    rho_resid = lag1_autocorrelation(residual)
+    rho_resid = (lag1_autocorrelation(residual) if autocorrelation is None
+                 else float(autocorrelation))
     drift = slope * (m - 1)
     drift_se = math.sqrt(float(residual @ residual) / (m - 2) / float(t @ t)
                          * _inflation(rho_resid)) * (m - 1)
@@ -223,9 +265,10 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
     total = float((tail - mean) @ (tail - mean))
     explained = 1.0 - float(residual @ residual) / total if total > 0 else 0.0
     trending = (abs(drift) > t_quantile(0.5 + confidence / 2, max(m - 2, 1)) * drift_se
-                or explained >= TREND_EXPLAINED)
+                or (m >= TREND_MIN_STEPS and explained >= TREND_EXPLAINED))
     if not trending:
-        rho = lag1_autocorrelation(tail)
+        rho = (lag1_autocorrelation(tail) if autocorrelation is None
+               else float(autocorrelation))
         uncertainty, n_eff = _mean_error(tail - mean, rho)
         dof = _bartlett_dof(m, rho, 1)
     else:
