@@ -41,6 +41,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
         jpeg_quality: int = 90) -> dict:
     """Paint, write, time; returns the figures as a dict (seconds, dimensionless errors)."""
     import cv2
+    import numpy as np
 
     from rockrotate.io.write import write_image
     from rockrotate.measure import measure_image
@@ -62,6 +63,11 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
             measure_image(path, grid=grid, scale=SCALES[-1])
         except (ValueError, RuntimeError):
             pass   # reported below, per scale
+        rgb = np.ascontiguousarray(decoded[..., ::-1])
+        try:   # the analysis alone, on the decoded array (no file reading)
+            array_s = best_time(lambda: measure_image(rgb, grid=grid), repeats)[0]
+        except (ValueError, RuntimeError):
+            array_s = None
         rows = []
         for scale in SCALES:
             try:
@@ -85,7 +91,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                            pattern=pattern, grid=list(grid)),
                 truth=dict(intensity_of_segregation=truth.intensity_of_segregation,
                            fraction_a=truth.fraction_a, cells_used=truth.cells_used),
-                paint_seconds=paint_s, imread_seconds=imread_s,
+                paint_seconds=paint_s, imread_seconds=imread_s, array_seconds=array_s,
                 measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
                 target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows)
 
@@ -107,6 +113,9 @@ def format_report(figures: dict) -> str:
          f"{figures['ratio']:.2f}x  (target <= {figures['target_ratio']:.2f}x, aim "
          f"{figures['aim_ratio']:.2f}x)") if figures["ratio"] is not None
         else "measure_image(path) failed",
+        (f"measure_image(rgb)  {figures['array_seconds'] * 1e3:8.1f} ms   (analysis alone, "
+         "on the decoded array)") if figures["array_seconds"] is not None
+        else "measure_image(rgb) failed",
         "",
         f"{'scale':>6} {'time ms':>9} {'x imread':>9} {'I_s':>8} {'|dI_s|':>8} "
         f"{'|dfrac_a|':>10} {'cells':>6}",
