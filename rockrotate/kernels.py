@@ -121,7 +121,7 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
 
 @njit(**JIT_PARALLEL)
 def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
-              shade_floor, core_means, core_precision, bright, by_angle, lut):
+              shade_floor, core_means, core_precision, bright, by_angle, dark, lut):
     """Fill ``lut`` (nu, nu, nw) with a label per bin of ``(u1, u2, w)``.
 
     When ``shade_floor[0]`` is finite (two distinct hues), the bin takes the colour, A or B,
@@ -150,6 +150,10 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
         the pooled metric; brighter bins (highlights) the more probable colour, or, when
         ``by_angle``, the core whose chromaticity direction from neutral is nearer (a
         highlight mixes a bead's colour with the light's, moving it towards neutral).
+    dark : (3,) float64
+        Same-hue rule: ``[label, floor, core_w]``; a bin the posterior calls neither but whose
+        ``w`` lies between ``floor`` and ``core_w`` is the dark colour ``label`` (its shaded
+        rim); label 0 disables this.
     lut : (nu, nu, nw) uint8
         Output.
     """
@@ -238,6 +242,8 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                         label = 1
                     if mass[2] > mass[label]:
                         label = 2
+                    if label == 0 and dark[0] > 0 and dark[1] <= x2 <= dark[2]:
+                        label = int(dark[0])
                 lut[a, b, c] = label
 
 

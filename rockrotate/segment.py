@@ -140,6 +140,10 @@ class ColourModel:
         Components at the heart of A and B (two distinct hues): pixels no brighter than the
         cores take the hue of the nearer core (a linear rule that splits a blended edge pixel
         evenly), brighter ones (highlights) that of the more probable colour.
+    dark_floor : (int, float, float) or None
+        Hues too alike (e.g. black and white): ``(label, floor, core_w)`` of the darker
+        colour; pixels between its floor (minimum-error threshold against the shadow below)
+        and its core brightness are that colour.
     """
 
     means: tuple
@@ -151,6 +155,7 @@ class ColourModel:
     pinned: bool = False
     shade_floor: tuple | None = None
     cores: tuple | None = None
+    dark_floor: tuple | None = None
     _arrays: dict = field(default=None, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self):
@@ -203,7 +208,8 @@ class ColourModel:
                     weights=list(self.weights), classes=list(self.classes),
                     colour_a=self.colour_a, colour_b=self.colour_b, pinned=bool(self.pinned),
                     shade_floor=None if self.shade_floor is None else list(self.shade_floor),
-                    cores=None if self.cores is None else [int(k) for k in self.cores])
+                    cores=None if self.cores is None else [int(k) for k in self.cores],
+                    dark_floor=None if self.dark_floor is None else list(self.dark_floor))
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "colour model") -> "ColourModel":
@@ -222,7 +228,10 @@ class ColourModel:
                        shade_floor=None if data.get("shade_floor") is None else tuple(
                            float(v) for v in data["shade_floor"]),
                        cores=None if data.get("cores") is None else tuple(
-                           int(v) for v in data["cores"]))
+                           int(v) for v in data["cores"]),
+                       dark_floor=None if data.get("dark_floor") is None else (
+                           int(data["dark_floor"][0]), float(data["dark_floor"][1]),
+                           float(data["dark_floor"][2])))
         except RockrotateError as error:
             raise RockrotateError(f"{source}: {error}") from None
         except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -255,7 +264,9 @@ class ColourModel:
                            classes=tuple(swap[int(c)] for c in self.classes),
                            colour_a=self.colour_b, colour_b=self.colour_a, pinned=self.pinned,
                            shade_floor=None if self.shade_floor is None else self.shade_floor[::-1],
-                           cores=None if self.cores is None else self.cores[::-1])
+                           cores=None if self.cores is None else self.cores[::-1],
+                           dark_floor=None if self.dark_floor is None else (
+                               3 - int(self.dark_floor[0]), *self.dark_floor[1:]))
 
 
 def lookup_table(model: ColourModel) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
@@ -281,7 +292,9 @@ def _lookup_table_cached(model):
     _, logdet_u = np.linalg.slogdet(2 * np.pi * cov_u)
     build_lut(arr["means"], np.ascontiguousarray(prec), log_norms,
               np.ascontiguousarray(np.linalg.inv(cov_u)), np.log(arr["weights"]) - 0.5 * logdet_u,
-              arr["classes"], axes, N_U, N_W, floor, *hue, lut)
+              arr["classes"], axes, N_U, N_W, floor, *hue,
+              np.array(model.dark_floor if model.dark_floor is not None else (0.0, 0.0, 0.0),
+                       dtype=np.float64), lut)
     lut.setflags(write=False)
     return lut, axes
 
@@ -586,16 +599,26 @@ def _label_components(means, covs, weights, colors, x=None):
     lit1 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 1])
     lit2 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 2])
     floors = None
+    dark = None
     if distinct:
         floors = _shade_floors(x, means, covs, classes, k1, k2)
+    elif x is not None:
+        kd = k1 if means[k1][2] < means[k2][2] else k2
+        kb = k2 if kd == k1 else k1
+        wd, wb = means[kd][2], means[kb][2]
+        below = x[x[:, 2] < 0.5 * (wd + wb), 2]
+        t = _minimum_error_threshold(below, wd - 3.0, wd + 0.5 * SHADE_RANGE)
+        if t is not None and t < wd:
+            dark = (int(classes[kd]), float(t), float(wd))
     core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)
         lit1, lit2 = lit2, lit1
         floors = None if floors is None else floors[::-1]
         core_pair = None if core_pair is None else core_pair[::-1]
+        dark = None if dark is None else (3 - dark[0], dark[1], dark[2])
     return (classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors)),
-            core_pair)
+            core_pair, dark)
 
 
 def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
@@ -652,7 +675,7 @@ def _single_colour(means, covs, weights, core, colors):
         if k in core or (same_hue and means[k][2] >= m[2] - SHADE_RANGE):
             classes[k] = label
     hexes = [_hex(lit), "#000000"] if label == 1 else ["#000000", _hex(lit)]
-    return classes, hexes[0], hexes[1], None, None
+    return classes, hexes[0], hexes[1], None, None, None
 
 
 def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
@@ -682,10 +705,11 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
     means, covs, weights = _fit_mixture(samples, seed=seed)
     x = np.concatenate([s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
                         for s in samples])
-    classes, hex_a, hex_b, floors, cores = _label_components(means, covs, weights, nominal, x)
+    classes, hex_a, hex_b, floors, cores, dark = _label_components(means, covs, weights,
+                                                                   nominal, x)
     return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
                                    colour_b=hex_b, pinned=nominal is not None,
-                                   shade_floor=floors, cores=cores)
+                                   shade_floor=floors, cores=cores, dark_floor=dark)
 
 
 def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,

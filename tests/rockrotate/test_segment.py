@@ -95,8 +95,9 @@ def test_lut_kernel_equals_its_python_version(model):
     small = np.zeros((3, N_U, 8), np.uint8)
     # a slab of the table (3 u1 rows, 8 w bins) through the plain-Python kernel
     sub_axes = axes.copy()
-    build_lut.py_func(*args[:6], sub_axes, 3, 8, floor, *hue, small)
+    dark = np.zeros(3)
+    build_lut.py_func(*args[:6], sub_axes, 3, 8, floor, *hue, dark, small)
     full = np.zeros((3, N_U, 8), np.uint8)
-    build_lut(*args[:6], sub_axes, 3, 8, floor, *hue, full)
+    build_lut(*args[:6], sub_axes, 3, 8, floor, *hue, dark, full)
     np.testing.assert_array_equal(small, full)
     assert lut.shape == (N_U, N_U, N_W) and set(np.unique(lut)) <= {0, 1, 2}
