@@ -66,6 +66,7 @@ _VOID_ALBEDO = 0.0008     # deep void, no bead behind [-] (linear; below any fro
 _WALL_EDGE = "#8c8c8c"    # tube wall seen edge-on around the interior
 _DEPTH_SCALE = 4096.0     # z-buffer depth quantum: 1/4096 px
 _STEP = 0.7               # relaxation step, fraction of a pair overlap removed per sweep
+_SKIN = 1.0               # neighbour-list skin, in small radii
 
 
 @dataclass(frozen=True)
@@ -614,7 +615,7 @@ def _relax(rng, xy, radius, length, height, sweeps):
     n = xy.shape[0]
     x = np.clip(xy[:, 0], radius, length - radius)
     y = np.clip(xy[:, 1], radius, height - radius)
-    skin = float(radius.min())
+    skin = _SKIN * float(radius.min())
     cutoff = 2.0 * float(radius.max()) + skin
     tol = 0.02 * float(radius.min())
     pi = None
@@ -690,24 +691,27 @@ def _zbuffer(shape, xy, r, z):
     sizes = np.ceil(r).astype(np.int64)
     for size in np.unique(sizes):
         members = np.flatnonzero(sizes == size)
-        offs = np.arange(-size, size + 1)
-        per = max(1, 4_000_000 // (offs.size * offs.size))
+        # pixel offsets from the pixel holding the centre that a disc of radius <= size can
+        # reach with its centre anywhere in that pixel
+        oy, ox = np.mgrid[-size:size + 1, -size:size + 1]
+        near = (np.maximum(np.abs(ox) - 0.5, 0) ** 2
+                + np.maximum(np.abs(oy) - 0.5, 0) ** 2) < size * size
+        ox, oy = ox[near], oy[near]
+        per = max(1, 4_000_000 // ox.size)
         for start in range(0, members.size, per):
             m = members[start:start + per]
             cx, cy = xy[m, 0], xy[m, 1]
-            px0 = np.floor(cx).astype(np.int64)
-            py0 = np.floor(cy).astype(np.int64)
-            cols = px0[:, None, None] + offs[None, None, :]
-            rows = py0[:, None, None] + offs[None, :, None]
-            ddx = cols + 0.5 - cx[:, None, None]
-            ddy = rows + 0.5 - cy[:, None, None]
+            cols = np.floor(cx).astype(np.int64)[:, None] + ox
+            rows = np.floor(cy).astype(np.int64)[:, None] + oy
+            ddx = cols + 0.5 - cx[:, None]
+            ddy = rows + 0.5 - cy[:, None]
             rho2 = ddx * ddx + ddy * ddy
-            r2 = (r[m] ** 2)[:, None, None]
+            r2 = (r[m] ** 2)[:, None]
             inside = (rho2 < r2) & (cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)
-            depth = z[m][:, None, None] - np.sqrt(np.maximum(r2 - rho2, 0.0))
-            k = (np.rint(depth * _DEPTH_SCALE).astype(np.int64) << 24) | m[:, None, None]
-            flat = (rows * w + cols)[inside]
-            np.minimum.at(key, flat, k[inside])
+            owner = np.broadcast_to(m[:, None], inside.shape)[inside]
+            depth = z[owner] - np.sqrt(r[owner] ** 2 - rho2[inside])
+            k = (np.rint(depth * _DEPTH_SCALE).astype(np.int64) << 24) | owner
+            np.minimum.at(key, (rows * w + cols)[inside], k)
     ids = np.where(key == np.iinfo(np.int64).max, -1, key & ((1 << 24) - 1))
     return ids.reshape(h, w).astype(np.int32)
 
