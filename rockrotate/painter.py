@@ -26,11 +26,12 @@ Scene model (tube frame, in pixels; nothing here knows about the segmentation)
 - Shading, in linear light: Lambert from two lamps on the camera side plus an ambient term,
   a Blinn-Phong white highlight (strength ``specular``), per-bead albedo/hue variation. The
   back layer is dimmed to 6-15 % (in shadow) and has no highlight.
-- Camera: illumination fall-off (linear across the tube, fixed in the image frame), optional
-  wall glare band (a white veil on the wall), white balance, a Gaussian PSF (lens + the
-  D200's anti-aliasing filter, ``optics_sigma``, plus ``blur_sigma``), optionally a Bayer
-  mosaic and its demosaicing, the sRGB tone curve, optionally the camera's unsharp mask,
-  Gaussian sensor noise, 8-bit quantisation and optionally a JPEG round trip (4:2:0 chroma).
+- Camera: exposure varying by a few per cent from photograph to photograph, illumination
+  fall-off (linear across the tube, fixed in the image frame), optional wall glare band (a
+  white veil on the wall), white balance, a Gaussian PSF (lens + the D200's anti-aliasing
+  filter, ``optics_sigma``, plus ``blur_sigma``), optionally a Bayer mosaic and its
+  demosaicing, the sRGB tone curve, optionally the camera's unsharp mask, Gaussian sensor
+  noise, 8-bit quantisation and optionally a JPEG round trip (4:2:0 chroma).
 
 Truth
 -----
@@ -292,6 +293,7 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     lights = _lights(rng_look)
     glare_phase = float(rng_look.random() * 2 * np.pi)
     light_angle = math.radians(15.0 + rng_look.normal(0, 5.0))
+    exposure = float(np.clip(1.0 + 0.04 * rng_look.standard_normal(), 0.9, 1.1))  # per photo
 
     # Geometry of the image: the tube interior rotated about its centre onto a canvas.
     theta = math.radians(float(tilt_deg))
@@ -343,9 +345,9 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
     del interior, outer, outside
 
     falloff = float(illumination_falloff)
-    radiance *= _illumination(corners_xy, falloff, light_angle,
-                              np.arange(width_img, dtype=np.float32)[None, :] + 0.5,
-                              np.arange(height_img, dtype=np.float32)[:, None] + 0.5)[..., None]
+    radiance *= exposure * _illumination(
+        corners_xy, falloff, light_angle, np.arange(width_img, dtype=np.float32)[None, :] + 0.5,
+        np.arange(height_img, dtype=np.float32)[:, None] + 0.5)[..., None]
     if glare is not None:
         radiance += glare[..., None]
     radiance *= wb
@@ -392,8 +394,8 @@ def paint_tube(*, seed: int, length_px: int = 1600, height_px: int = 400,
 
             def illumination_at(xy):
                 xy_img = to_image(xy)
-                return _illumination(corners_xy, falloff, light_angle, xy_img[..., 0],
-                                     xy_img[..., 1])
+                return exposure * _illumination(corners_xy, falloff, light_angle,
+                                                xy_img[..., 0], xy_img[..., 1])
             glare_view = dict(strength=float(wall_glare), phase=glare_phase, wb=wb,
                               lights=lights_tube, specular=float(specular),
                               illumination_at=illumination_at)
