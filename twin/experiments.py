@@ -1,12 +1,16 @@
 """Synthetic experiments: the twin's runs turned into experiment folders with exact truth.
 
-- :func:`random_packing` places spheres by random sequential addition (a packing for tests and
-  for rungs that have no beads of their own).
-- :func:`continuum_experiment` runs the continuum rung for one tube and mixture and returns its
-  per-photograph truth table and metadata.
+- :func:`random_packing` (random sequential addition) and :func:`wall_layer` (a dense layer of
+  beads against a side wall) make bead scenes for tests and for rungs without beads.
+- :func:`continuum_experiment` / :func:`write_continuum_experiment`: the continuum rung for one
+  tube and mixture -- the model's per-photograph I_s and profiles, rockrotate's verdict on them,
+  and optionally photographs of wall layers that follow the model's profiles.
+- :func:`tube_experiment`: the tube rung -- C's DEM engine in the closed tube, driven through
+  the protocol by :func:`twin.protocol.run_schedule`, photographed after every rock,
+  checkpointed per photograph.
 - :class:`FolderWriter` writes the DESIGN layout (``rock_rotate/{left,right}/step_NNN.jpg``,
-  ``control/...``, ``experiment.toml``) plus ``truth.csv`` and ``twin.toml`` from rendered
-  photographs of any rung.
+  ``control/...``, ``experiment.toml``) plus label images, ``truth.csv`` and ``twin.toml`` from
+  rendered photographs of any rung.
 """
 from __future__ import annotations
 

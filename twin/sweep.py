@@ -9,7 +9,8 @@ and skipped on restart. ``DIR/summary.csv`` has the columns ``rockrotate analyze
 At the continuum rung all unfinished runs are simulated together in one vectorised call (Table I
 takes a fraction of a second); classifying each run with rockrotate's verdict rules and writing
 its files is then mapped over local worker processes (``workers``) or a dask.distributed cluster
-(``scheduler``).
+(``scheduler``). At the tube rung each run is a :func:`twin.experiments.tube_experiment` (DEM,
+hours for long tubes, resumable), mapped the same way.
 """
 from __future__ import annotations
 
