@@ -13,11 +13,17 @@ Fraction of A (not gated by the issue; the tolerance is ours): a segmentation wh
 boundaries sit delta px off everywhere changes a disc's area by 2 delta / r, so fraction_a
 moves by about phi (1 - phi) 2 delta (1/r_a - 1/r_b) = 0.03 delta for the 7 / 12 px beads at
 phi = 1/2. A pixel classifier without sub-pixel modelling may be off by up to half a pixel
-(delta = 0.5 px) -> 0.015 on clean images; the hard cases (blur of 1.5 px, 3 px beads where
-1/r_a - 1/r_b = 0.083) allow delta = 0.6 px -> 0.03.
+(delta = 0.5 px) -> 0.015 on clean images; the hard cases (blur of 1.5 px; 3 / 4 px beads,
+where 1/r_a - 1/r_b = 0.083) allow delta = 0.7 px -> 0.03.
+
+Besides the issue's list, ``HARD_CASES`` holds wall glare and a "combined" photograph
+(several milder defects at once, Bayer demosaicing, sharpening, a small tilt), and
+``VARIETY`` clean photographs unlike the default scene (backdrop, margins, sizes,
+concentration, aspect ratio, colours); both must meet the same gates.
 
 The default run paints modest tubes (1600 x 400 clean, 1200 x 300 hard cases); the
-``slow`` sweep repeats every gate over more seeds and every pattern.
+``slow`` sweep repeats every gate over more seeds and every pattern. All the default
+figures in one table: ``python tests/rockrotate/test_accuracy.py``.
 """
 from __future__ import annotations
 
