@@ -68,6 +68,7 @@ _WALL_EDGE = "#8c8c8c"    # tube wall seen edge-on around the interior
 _DEPTH_SCALE = 4096.0     # z-buffer depth quantum: 1/4096 px
 _STEP = 0.7               # relaxation step, fraction of a pair overlap removed per sweep
 _SKIN = 1.0               # neighbour-list skin, in small radii
+_SHADE_CHUNK = 131_072    # pixels shaded per pass (cache-sized temporaries)
 
 
 @dataclass(frozen=True)
@@ -738,7 +739,7 @@ def _shade(ids, beads, xy_img, lights, specular):
         half = direction + np.array([0.0, 0.0, -1.0])
         half /= np.linalg.norm(half)
         terms.append(([float(c) for c in direction], [float(c) for c in half], float(weight)))
-    rows_per = max(1, 1_000_000 // max(w, 1))
+    rows_per = max(1, _SHADE_CHUNK // max(w, 1))
     flat_ids = ids.reshape(-1)
     flat_out = out.reshape(-1, 3)
     for row0 in range(0, h, rows_per):
