@@ -16,30 +16,8 @@ JIT = dict(nogil=True, cache=True, error_model="numpy")
 JIT_PARALLEL = {**JIT, "parallel": True}
 
 
-@njit(**JIT)
-def _classify_pixel(r, g, b, ltab, w_shift, lut, u_lo, u_scale, w_lo, w_scale, sat):
-    """Label 0/1/2 of one pixel from its raw channel values (see ``classify_tube``)."""
-    if r >= sat or g >= sat or b >= sat:
-        return 0
-    lr = ltab[r]
-    lg = ltab[g]
-    lb = ltab[b]
-    u1 = (lr - lg) * 0.7071067811865476
-    u2 = (lr + lg - 2.0 * lb) * 0.4082482904638631
-    w = (lr + lg + lb) * (1.0 / 3.0) - w_shift
-    nu = lut.shape[0]
-    nw = lut.shape[2]
-    i1 = int(math.floor((u1 - u_lo) * u_scale))
-    i2 = int(math.floor((u2 - u_lo) * u_scale))
-    i3 = int(math.floor((w - w_lo) * w_scale))
-    i1 = min(max(i1, 0), nu - 1)
-    i2 = min(max(i2, 0), nu - 1)
-    i3 = min(max(i3, 0), nw - 1)
-    return lut[i1, i2, i3]
-
-
 @njit(**JIT_PARALLEL)
-def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell,
+def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
                   row_counts, labels, write_labels, brightness):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
@@ -47,8 +25,9 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
     ----------
     rgb : (H, W, 3) uint8 or uint16
         The photograph, RGB.
-    ltab : (2**bits,) float64
-        ``log(linear(value) + eps)`` per raw channel value.
+    tabs : (2**bits, 4) float64
+        Per raw channel value ``v`` (one row, so a pixel reads three rows) with ``l = log(linear(v) + eps)``: ``l s_u / sqrt 2``,
+        ``l s_u / sqrt 6``, ``l s_w / 3`` and ``l`` (s_u, s_w: LUT bins per unit of u, w).
     frame : (7,) float64
         ``origin_x, origin_y, along_x, along_y, across_x, across_y`` [px] and unused.
         Tube-frame pixel (i, j) samples image pixel ``floor(origin + (j + .5) along
@@ -58,8 +37,8 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
         ``p = (j + .5) / n_cols - .5`` and ``q = (i + .5) / n_rows - .5``.
     lut : (nu, nu, nw) uint8
         Label per quantised ``(u1, u2, w - f)``.
-    lut_axes : (4,) float64
-        ``u_lo, u_scale, w_lo, w_scale``: bin = floor((value - lo) * scale).
+    offsets : (3,) float64
+        ``-u_lo s_u, -u_lo s_u, -w_lo s_w``: bin = int(scaled value + offset), clamped.
     sat : int
         Raw value at which a channel counts as clipped (label 0).
     row_cell : (n_rows,) int64, col_cell : (n_cols,) int64
@@ -81,8 +60,17 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
     n_cols = col_cell.shape[0]
     h = rgb.shape[0]
     w = rgb.shape[1]
+    nu = lut.shape[0]
+    nw = lut.shape[2]
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
-    u_lo, u_scale, w_lo, w_scale = lut_axes[0], lut_axes[1], lut_axes[2], lut_axes[3]
+    w_scale = frame[6]
+    off1, off2, off3 = offsets[0], offsets[1], offsets[2]
+    # an untilted tube on whole pixels maps tube (i, j) to image (y0 + i, x0 + j) exactly
+    level = (ax == 1.0 and ay == 0.0 and cx == 0.0 and cy == 1.0
+             and ox == math.floor(ox) and oy == math.floor(oy))
+    x0 = int(ox)
+    y0 = int(oy)
+    inv_cols = 1.0 / n_cols
     outside = 0
     for i in prange(n_rows):
         q = (i + 0.5) / n_rows - 0.5
@@ -94,21 +82,28 @@ def classify_tube(rgb, ltab, frame, poly, lut, lut_axes, sat, row_cell, col_cell
         by = oy + (i + 0.5) * cy + 0.5 * ay
         miss = 0
         for j in range(n_cols):
-            x = bx + j * ax
-            y = by + j * ay
-            col = int(math.floor(x))
-            row = int(math.floor(y))
+            if level:
+                row = y0 + i
+                col = x0 + j
+            else:
+                row = int(math.floor(by + j * ay))
+                col = int(math.floor(bx + j * ax))
             label = 0
             if 0 <= row < h and 0 <= col < w:
-                p = (j + 0.5) / n_cols - 0.5
-                shift = c0 + p * (c1 + p * (c2 + p * c3))
                 r = rgb[row, col, 0]
                 g = rgb[row, col, 1]
                 b = rgb[row, col, 2]
-                label = _classify_pixel(r, g, b, ltab, shift, lut, u_lo, u_scale, w_lo, w_scale,
-                                        sat)
+                p = (j + 0.5) * inv_cols - 0.5
+                shift = c0 + p * (c1 + p * (c2 + p * c3))
+                if r < sat and g < sat and b < sat:
+                    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
+                    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0),
+                             nu - 1)
+                    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3
+                                     - shift * w_scale), 0), nw - 1)
+                    label = lut[i1, i2, i3]
                 if write_labels:
-                    brightness[i, j] = (ltab[r] + ltab[g] + ltab[b]) * (1.0 / 3.0) - shift
+                    brightness[i, j] = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
             else:
                 miss += 1
             if label > 0:

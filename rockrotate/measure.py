@@ -7,6 +7,7 @@ the image), :mod:`rockrotate.grid` (cells) and :mod:`rockrotate.mixing` (indices
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -213,19 +214,32 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     rows, cols = grid
     row_cell, col_cell = cell_index(tube.shape, grid)
     lut, axes = lookup_table(model)
-    ltab = log_table(8 if rgb.dtype == np.uint8 else 16)
+    tabs, offsets = _index_tables(8 if rgb.dtype == np.uint8 else 16, tuple(axes))
     o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
-    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], 0.0])
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3]])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
     out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
     bright = np.zeros(tube.shape if labels else (1, 1), dtype=np.float32)
-    classify_tube(rgb, ltab, frame, poly_matrix(coef), lut, axes, int(np.iinfo(rgb.dtype).max),
+    classify_tube(rgb, tabs, frame, poly_matrix(coef), lut, offsets, int(np.iinfo(rgb.dtype).max),
                   row_cell, col_cell, row_counts, out, labels, bright)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     counts = np.add.reduceat(row_counts, edges, axis=0)
     if brightness:
         return counts[..., 0], counts[..., 1], out, bright
     return counts[..., 0], counts[..., 1], (out if labels else None)
+
+
+@functools.lru_cache(maxsize=4)
+def _index_tables(bits: int, axes: tuple):
+    """Per raw value, the scaled log terms the kernel adds into LUT indices."""
+    ltab = log_table(bits)
+    u_lo, u_scale, w_lo, w_scale = axes
+    tabs = np.ascontiguousarray(np.stack([ltab * (u_scale / math.sqrt(2)),
+                                          ltab * (u_scale / math.sqrt(6)),
+                                          ltab * (w_scale / 3.0), ltab], axis=1))
+    offsets = np.array([-u_lo * u_scale, -u_lo * u_scale, -w_lo * w_scale])
+    tabs.setflags(write=False)
+    return tabs, offsets
 
 
 def _lit_face_area(mask, w) -> tuple[float, int]:
