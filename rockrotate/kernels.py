@@ -158,10 +158,56 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
     for a in prange(nu):
         x0 = u_lo + (a + 0.5) / u_scale
         mass = np.zeros(3)
-        side_core = 1
-        side_bright = 1
+        tmp = np.zeros(k_count)
         for b in range(nu):
             x1 = u_lo + (b + 0.5) / u_scale
+            if two_hues:
+                # the hue alone (A/B components' chromaticity marginal, or the nearer core)
+                # picks the colour; the colour's floor then splits lit beads from shadow
+                ma = 0.0
+                mb = 0.0
+                top = -1e300
+                for k in range(k_count):
+                    if classes[k] == 0:
+                        continue
+                    d0 = x0 - means[k, 0]
+                    d1 = x1 - means[k, 1]
+                    pu = precisions_u[k]
+                    m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
+                    score = log_norms_u[k] - 0.5 * m
+                    if score > top:
+                        top = score
+                for k in range(k_count):
+                    if classes[k] == 0:
+                        continue
+                    d0 = x0 - means[k, 0]
+                    d1 = x1 - means[k, 1]
+                    pu = precisions_u[k]
+                    m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
+                    if classes[k] == 1:
+                        ma += math.exp(log_norms_u[k] - 0.5 * m - top)
+                    else:
+                        mb += math.exp(log_norms_u[k] - 0.5 * m - top)
+                side_bright = 1 if ma >= mb else 2
+                if by_angle:
+                    na = math.hypot(core_means[0, 0], core_means[0, 1])
+                    nb = math.hypot(core_means[1, 0], core_means[1, 1])
+                    ca = (x0 * core_means[0, 0] + x1 * core_means[0, 1]) / na
+                    cb = (x0 * core_means[1, 0] + x1 * core_means[1, 1]) / nb
+                    side_bright = 1 if ca >= cb else 2
+                e0 = x0 - core_means[0, 0]
+                e1 = x1 - core_means[0, 1]
+                f0 = x0 - core_means[1, 0]
+                f1 = x1 - core_means[1, 1]
+                cp = core_precision
+                da = cp[0, 0] * e0 * e0 + cp[1, 1] * e1 * e1 + 2.0 * cp[0, 1] * e0 * e1
+                db = cp[0, 0] * f0 * f0 + cp[1, 1] * f1 * f1 + 2.0 * cp[0, 1] * f0 * f1
+                side_core = 1 if da <= db else 2
+                for c in range(nw):
+                    x2 = w_lo + (c + 0.5) / w_scale
+                    side = side_core if x2 <= bright else side_bright
+                    lut[a, b, c] = side if x2 >= shade_floor[side] else 0
+                continue
             for c in range(nw):
                 x2 = w_lo + (c + 0.5) / w_scale
                 best = -1e300
@@ -172,73 +218,22 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                     pr = precisions[k]
                     m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
                          + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
-                    score = log_norms[k] - 0.5 * m
-                    if score > best:
-                        best = score
+                    mass_k = log_norms[k] - 0.5 * m
+                    tmp[k] = mass_k
+                    if mass_k > best:
+                        best = mass_k
                 mass[0] = 0.0
                 mass[1] = 0.0
                 mass[2] = 0.0
                 for k in range(k_count):
-                    d0 = x0 - means[k, 0]
-                    d1 = x1 - means[k, 1]
-                    d2 = x2 - means[k, 2]
-                    pr = precisions[k]
-                    m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
-                         + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
-                    mass[classes[k]] += math.exp(log_norms[k] - 0.5 * m - best)
-                if two_hues:
-                    # the hue alone (chromaticity marginal of the A and B components) picks
-                    # the colour; the colour's floor then splits lit beads from shadow
-                    if c == 0:
-                        ma = 0.0
-                        mb = 0.0
-                        top = -1e300
-                        for k in range(k_count):
-                            if classes[k] == 0:
-                                continue
-                            d0 = x0 - means[k, 0]
-                            d1 = x1 - means[k, 1]
-                            pu = precisions_u[k]
-                            m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
-                            score = log_norms_u[k] - 0.5 * m
-                            if score > top:
-                                top = score
-                        for k in range(k_count):
-                            if classes[k] == 0:
-                                continue
-                            d0 = x0 - means[k, 0]
-                            d1 = x1 - means[k, 1]
-                            pu = precisions_u[k]
-                            m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
-                            if classes[k] == 1:
-                                ma += math.exp(log_norms_u[k] - 0.5 * m - top)
-                            else:
-                                mb += math.exp(log_norms_u[k] - 0.5 * m - top)
-                        side_bright = 1 if ma >= mb else 2
-                        if by_angle:
-                            na = math.hypot(core_means[0, 0], core_means[0, 1])
-                            nb = math.hypot(core_means[1, 0], core_means[1, 1])
-                            ca = (x0 * core_means[0, 0] + x1 * core_means[0, 1]) / na
-                            cb = (x0 * core_means[1, 0] + x1 * core_means[1, 1]) / nb
-                            side_bright = 1 if ca >= cb else 2
-                        e0 = x0 - core_means[0, 0]
-                        e1 = x1 - core_means[0, 1]
-                        f0 = x0 - core_means[1, 0]
-                        f1 = x1 - core_means[1, 1]
-                        cp = core_precision
-                        da = cp[0, 0] * e0 * e0 + cp[1, 1] * e1 * e1 + 2.0 * cp[0, 1] * e0 * e1
-                        db = cp[0, 0] * f0 * f0 + cp[1, 1] * f1 * f1 + 2.0 * cp[0, 1] * f0 * f1
-                        side_core = 1 if da <= db else 2
-                    side = side_core if x2 <= bright else side_bright
-                    label = side if x2 >= shade_floor[side] else 0
-                else:
-                    label = 0
-                    if mass[1] > mass[label]:
-                        label = 1
-                    if mass[2] > mass[label]:
-                        label = 2
-                    if label == 0 and dark[0] > 0 and dark[1] <= x2 <= dark[2]:
-                        label = int(dark[0])
+                    mass[classes[k]] += math.exp(tmp[k] - best)
+                label = 0
+                if mass[1] > mass[label]:
+                    label = 1
+                if mass[2] > mass[label]:
+                    label = 2
+                if label == 0 and dark[0] > 0 and dark[1] <= x2 <= dark[2]:
+                    label = int(dark[0])
                 lut[a, b, c] = label
 
 
