@@ -10,7 +10,7 @@ against a practical margin measured in units of the control plateau (the segrega
    (except towards a wider gap — control rising, rock_rotate falling — when the verdict is
    mixed);
 2. **boundary** if rock_rotate left - right is significant and at least ``boundary_margin``;
-   the test goes on only if the two sides are shown to agree (interval inside the margin);
+   inconclusive if it is at least the margin but not significant;
 3. **mixed** if control - rock_rotate is significantly > 0 and at least ``relative_margin``;
 4. **segregated** if the whole interval of control - rock_rotate lies inside
    +-``relative_margin`` (two one-sided tests);
@@ -297,8 +297,9 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
         if d.passed:
             reasons.append(f"left- and right-leaning rock_rotate series disagree: {text}")
             return result("boundary", reference)
-        if not (-margin_b < d.statistic_interval[0] and d.statistic_interval[1] < margin_b):
-            reasons.append(f"cannot tell whether left and right agree (too noisy): {text}")
+        if abs(d.statistic) >= margin_b:
+            reasons.append(f"left and right differ by more than the margin but not "
+                           f"significantly (too noisy): {text}")
             return result("inconclusive", reference)
         reasons.append(f"left- and right-leaning rock_rotate series agree: {text}")
     else:
@@ -325,12 +326,16 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
     if mixed.passed:
         reasons.append(f"rock_rotate is clearly below control: {text}")
         return result("mixed", reference)
+    conf_eq = rules.equivalence_confidence
     segregated = _decide("segregated", "control - rock_rotate", diff, reference, margin,
                          "segregated when the whole interval lies within +-threshold",
-                         lambda s, lo, hi: -margin < lo and hi < margin, conf)
+                         lambda s, lo, hi: -margin < lo and hi < margin, conf_eq)
     decisions.append(segregated)
     if segregated.passed:
-        reasons.append(f"rock_rotate and control are indistinguishable: {text}")
+        reasons.append(f"rock_rotate and control are indistinguishable: {text}; the "
+                       f"{_pct(conf_eq)} interval {_pct(segregated.statistic_interval[0])} to "
+                       f"{_pct(segregated.statistic_interval[1])} lies within "
+                       f"+-{_pct(margin)}")
         return result("segregated", reference)
     if mixed.statistic_interval[1] < -margin:
         reasons.append(f"rock_rotate is clearly above control, which the rules do not "

@@ -160,8 +160,15 @@ class VerdictRules:
     Attributes
     ----------
     confidence : float
-        Two-sided confidence level of every interval [-]. 0.95 is the conventional level;
-        with three decisions per experiment it keeps the chance of a spurious call small.
+        Two-sided confidence level of the intervals behind effect claims — boundary, mixed,
+        drift [-]. 0.99: up to three such claims are tested per experiment (Bonferroni for
+        a family-wise 5 % is 0.983), and on very noisy synthetic experiments (noise sd
+        0.15 on 15 steps) 0.95 still makes ~8 % confident wrong calls, 0.99 ~3 %.
+    equivalence_confidence : float
+        Level of the interval that must lie inside +-relative_margin for "segregated"
+        (two one-sided tests at (1 - level) / 2 each) [-]. 0.95, i.e. 2.5 % per side, is
+        already stricter than the usual 90 % TOST interval; failing it gives
+        "inconclusive", not a wrong verdict.
     relative_margin : float
         Practical-significance margin delta [-]: rock_rotate is "clearly below" control when
         control - rock_rotate >= delta * reference and the difference is significant; the two
@@ -196,7 +203,8 @@ class VerdictRules:
         decision margin, so a drift that could flip a decision makes it inconclusive.
     """
 
-    confidence: float = 0.95
+    confidence: float = 0.99
+    equivalence_confidence: float = 0.95
     relative_margin: float = 0.2
     boundary_margin: float = 0.25
     min_reference: float = 0.02
@@ -206,6 +214,8 @@ class VerdictRules:
 
     def __post_init__(self):
         _check("confidence", self.confidence, 0.5 < self.confidence < 1.0, "in (0.5, 1)")
+        _check("equivalence_confidence", self.equivalence_confidence,
+               0.5 < self.equivalence_confidence < 1.0, "in (0.5, 1)")
         for key in ("relative_margin", "boundary_margin", "max_drift"):
             value = getattr(self, key)
             _check(key, value, 0.0 < value < 1.0, "in (0, 1)")

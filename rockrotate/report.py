@@ -270,7 +270,10 @@ def render_report_html(*, title: str, verdict: Mapping[str, Any], metadata: Mapp
                      for d in verdict.get("decisions", [])]
     parts.append("<h2>Decisions</h2><p class='muted'>statistic = estimate / control plateau "
                  f"(reference {_fmt(verdict.get('reference'))}); intervals at "
-                 f"{100 * verdict.get('rules', {}).get('confidence', 0.95):.0f}% confidence</p>"
+                 f"{100 * verdict.get('rules', {}).get('confidence', 0.99):.0f}% confidence "
+                 f"(the segregated test: "
+                 f"{100 * verdict.get('rules', {}).get('equivalence_confidence', 0.95):.0f}%)"
+                 "</p>"
                  + _table(decision_rows, ("decision", "quantity", "estimate", "statistic",
                                           "interval", "threshold", "rule", "holds")))
     overlays = list(overlays)

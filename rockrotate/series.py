@@ -243,6 +243,7 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
         raise RockrotateError(f"series has {n} steps, need at least {min_steps}")
     step_numbers = np.arange(n) if steps is None else np.asarray(steps)
     d = mser_truncation(x, max_fraction=max_fraction, min_tail=min_steps)
+    d = _confirm_transient(x, d)
     tail = x[d:]
     m = tail.size
     mean = float(tail.mean())
@@ -270,6 +271,16 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
         rho = (lag1_autocorrelation(tail) if autocorrelation is None
                else float(autocorrelation))
         uncertainty, n_eff = _mean_error(tail - mean, rho)
+        # MSER picks the start that makes the tail look calmest, so the window's own
+        # scatter underestimates the noise (95 % intervals then cover ~89 % on noisy AR(1)
+        # series). The second half of the series is a window chosen without looking at the
+        # data: its scatter per step, if larger, is used instead (coverage back to ~95 %).
+        half = x[n // 2:]
+        if half.size >= 2 and d > 0:
+            half_var = float(((half - half.mean()) ** 2).mean())
+            window_var = float(((tail - mean) ** 2).mean())
+            if half_var > window_var:
+                uncertainty *= math.sqrt(half_var / window_var) if window_var > 0 else 1.0
         dof = _bartlett_dof(m, rho, 1)
     else:
         # A significant trend (a relaxation not quite finished, or a noise-free series) is not
@@ -284,6 +295,26 @@ def detect_plateau(values: ArrayLike, steps: ArrayLike | None = None, *,
                    total_steps=int(n), mean=mean, std=std, autocorrelation=rho,
                    effective_steps=float(n_eff), uncertainty=float(uncertainty),
                    dof=float(dof), drift=drift, drift_uncertainty=drift_se)
+
+
+def _confirm_transient(x: np.ndarray, d: int) -> int:
+    """Keep MSER's start ``d`` only if the discarded head really differs from the tail.
+
+    On a series with no transient MSER still drops the head whose removal happens to calm
+    the tail, and that choice makes the tail's scatter an underestimate. The head is kept
+    (``d = 0``) unless its mean differs from the tail's by more than twice the standard
+    error of that difference (tail scatter, AR(1) inflation of the whole series' lag-1
+    correlation); a real transient (the approach to equilibrium) passes easily.
+    """
+    if d == 0:
+        return 0
+    head, tail = x[:d], x[d:]
+    scatter = float(tail.std(ddof=1)) if tail.size > 1 else 0.0
+    if scatter == 0.0:
+        return d if np.any(head != tail[0]) else 0
+    se = scatter * math.sqrt((1.0 / head.size + 1.0 / tail.size)
+                             * _inflation(lag1_autocorrelation(x)))
+    return d if abs(float(head.mean()) - float(tail.mean())) > 2.0 * se else 0
 
 
 def _inflation(rho: float) -> float:

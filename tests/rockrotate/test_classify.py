@@ -116,3 +116,14 @@ def test_control_still_rising_does_not_block_a_clear_mixed_verdict():
     verdict = classify_series(table)
     assert verdict.verdict == "mixed"
     assert any("only strengthens 'mixed'" in r for r in verdict.reasons)
+
+
+def test_confident_wrong_calls_on_very_noisy_experiments_are_rare():
+    # Noise sd 0.15 on 15 steps (levels 0.1-0.4): the answer is mostly "inconclusive".
+    # Measured on 200 seeds per case: 1-4 % confident wrong verdicts (99 % effect intervals,
+    # MSER start kept only for a real transient). 60 seeds x 3 cases expect ~5; allow 12
+    # (about 3 binomial sd above).
+    wrong = sum(classify_series(experiment_table(levels, noise=0.15, seed=s)).verdict
+                not in (case, "inconclusive")
+                for case, levels in CASES.items() for s in range(100, 160))
+    assert wrong <= 12

@@ -1,0 +1,141 @@
+"""rockrotate.pipeline on painted experiments: verdicts, outputs, failures, batch, dask.
+
+Painted photographs are small (``_rr_painted.TINY``, 32 per experiment); the batch fixture
+is shared by the output, summary and failure tests. The coarser-grid, dask and boundary
+checks measure more images and are marked slow.
+"""
+import json
+import shutil
+
+import pandas as pd
+import pytest
+from _rr_painted import SAMPLE, paint
+
+from rockrotate.config import AnalysisConfig
+from rockrotate.errors import RockrotateError
+from rockrotate.pipeline import analyze_batch, analyze_experiment
+
+FAST = dict(workers=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def painted(tmp_path_factory):
+    """Tiny painted experiments: mixed at 46 cm, segregated at 246 cm (3/5 mm beads)."""
+    root = tmp_path_factory.mktemp("painted")
+    truth = {
+        "exp-mixed": paint(root / "exp-mixed", "mixed", seed=11,
+                           metadata=dict(small_mm=3, large_mm=5, length_cm=46)),
+        "exp-segregated": paint(root / "exp-segregated", "segregated", seed=12,
+                                metadata=dict(small_mm=3, large_mm=5, length_cm=246)),
+    }
+    return root, truth
+
+
+@pytest.fixture(scope="module")
+def batch(painted, tmp_path_factory):
+    """One local batch over both experiments, a corrupt image and an empty experiment."""
+    source, _ = painted
+    root = tmp_path_factory.mktemp("batch") / "root"
+    shutil.copytree(source, root)
+    bad = root / "exp-mixed" / "control" / "left" / "IMG_004.jpg"
+    bad.write_bytes(b"not a jpeg")
+    (root / "exp-empty" / "control" / "left").mkdir(parents=True)
+    result = analyze_batch(root, AnalysisConfig(progress=False), workers=2)
+    return result, root, bad
+
+
+def test_batch_summary_and_verdicts(batch):
+    result, root, _ = batch
+    assert result.out == root.parent / "root-analysis"
+    summary = pd.read_csv(result.out / "summary.csv")
+    assert set(summary["name"]) == {"exp-mixed", "exp-segregated", "exp-empty"}
+    by_name = summary.set_index("name")
+    assert by_name.loc["exp-mixed", "verdict"] == "mixed"
+    assert by_name.loc["exp-segregated", "verdict"] == "segregated"
+    assert by_name.loc["exp-empty", "verdict"] == "failed"
+    # Eq. 16, paper constants: f/f_c = 100 H / (2.2 L 0.5 0.4).
+    assert by_name.loc["exp-segregated", "f_over_fc"] == pytest.approx(180 / (2.2 * 246 * .2))
+    for column in ("small_mm", "large_mm", "size_ratio", "length_cm", "height_cm",
+                   "concentration", "plateau_rock_rotate_left", "plateau_control_right"):
+        assert column in summary.columns
+    # Fig. 5a of the batch, with a fit: mixed at 46 cm and segregated at 246 cm bound K.
+    assert (result.out / "diagram.png").stat().st_size > 10_000
+    assert not any("diagram.png" in p for p in result.problems)
+
+
+def test_batch_keeps_going_past_bad_files_and_names_them(batch):
+    result, _, bad = batch
+    assert result.failed
+    assert any(str(bad) in f for f in result.failures)
+    assert any("exp-empty" in f and "no images found" in f for f in result.failures)
+
+
+def test_experiment_outputs(batch, painted):
+    result, _, _ = batch
+    out = result.out / "exp-mixed-analysis"
+    table = pd.read_csv(out / "measurements.csv")
+    assert {"trial", "side", "step", "path", "intensity_of_segregation", "fraction_a",
+            "cells_used", "error"} <= set(table.columns)
+    assert len(table) == 32 and table["error"].notna().sum() >= 1
+    # Measured I_s keeps the painter's truth ordering: rock_rotate below control per side.
+    truth = painted[1]["exp-mixed"].groupby(["trial", "side"])["intensity_of_segregation"].mean()
+    measured = table.groupby(["trial", "side"])["intensity_of_segregation"].mean()
+    for side in ("left", "right"):
+        assert measured["control", side] > measured["rock_rotate", side]
+        assert truth["control", side] > truth["rock_rotate", side]
+    verdict = json.loads((out / "verdict.json").read_text())
+    assert verdict["verdict"] == "mixed"
+    assert verdict["experiment"]["f_over_fc"] == pytest.approx(180 / (2.2 * 46 * 0.2))
+    for trial in ("rock_rotate", "control"):
+        for side in ("left", "right"):
+            assert {"mean", "uncertainty"} <= set(verdict["plateaus"][trial][side])
+    assert all({"statistic", "threshold"} <= set(d) for d in verdict["decisions"])
+    assert any("IMG_004.jpg" in p for p in verdict["problems"])
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 2 and "mixed" in html
+
+
+@pytest.mark.slow
+def test_coarser_grid_gives_the_same_verdict(painted):
+    root, _ = painted
+    result = analyze_experiment(root / "exp-mixed", AnalysisConfig(grid=(2, 10), **FAST))
+    assert result.verdict.verdict == "mixed", result.verdict.reasons
+    assert result.measurements["cells_used"].max() <= 20
+
+
+def test_swapped_colours_give_the_same_verdict(tmp_path):
+    # A is now the blue (small) beads and B red: I_s is symmetric under C -> 1 - C, and the
+    # calibration must find which colour is the small bead by itself.
+    paint(tmp_path / "swapped", "segregated", seed=5, colors=("#2f5fd0", "#d03a2f"))
+    result = analyze_experiment(tmp_path / "swapped", AnalysisConfig(**FAST))
+    assert result.verdict.verdict == "segregated", result.verdict.reasons
+
+
+def test_output_never_inside_the_input():
+    with pytest.raises(RockrotateError, match="inside the input folder"):
+        analyze_experiment(SAMPLE, AnalysisConfig(**FAST), out=SAMPLE / "analysis")
+    with pytest.raises(RockrotateError, match="inside the input folder"):
+        analyze_batch(SAMPLE.parent, AnalysisConfig(**FAST), out=SAMPLE.parent / "x")
+
+
+@pytest.mark.slow
+def test_boundary_experiment_is_boundary(tmp_path):
+    paint(tmp_path / "boundary", "boundary", seed=7)
+    result = analyze_experiment(tmp_path / "boundary", AnalysisConfig(progress=False))
+    assert result.verdict.verdict == "boundary", result.verdict.reasons
+
+
+@pytest.mark.slow
+def test_batch_on_a_dask_local_cluster(painted, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    root = tmp_path / "root"
+    shutil.copytree(painted[0] / "exp-segregated", root / "exp-segregated")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        result = analyze_batch(root, AnalysisConfig(progress=False),
+                               out=tmp_path / "dask-out", scheduler=client)
+    assert not result.failed, result.failures
+    assert list(result.summary["verdict"]) == ["segregated"]
+    assert (tmp_path / "dask-out" / "summary.csv").exists()
+    assert (tmp_path / "dask-out" / "exp-segregated-analysis" / "report.html").exists()
