@@ -446,7 +446,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
             s.coef = _fit_field(s.feat, s.design, log_r, means, covs,
                                 fixed_constant=(s is samples[0]))
         x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
-    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=30)
+    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=20)
     return means, covs, weights
 
 

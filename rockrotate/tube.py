@@ -320,9 +320,16 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
             offsets[key] = (0.0, length / 2.0)
             continue
         cs, es = np.array([h[0] for h in hits]), np.array([h[1] for h in hits])
-        med = np.median(es)
-        keep = np.abs(es - med) <= 2.0
+        # segments agree to a pixel or two; when they split (texture leaking onto a wall from
+        # compression or demosaicing artefacts), keep the largest group, the innermost on a tie
+        support = np.array([np.sum(np.abs(es - e) <= 2.0) for e in es])
+        best = np.flatnonzero(support == support.max())
+        centre_e = es[best[np.argmin(es[best])]]
+        keep = np.abs(es - centre_e) <= 2.0
         cs, es = cs[keep], es[keep]
+        if es.size == 0:   # cannot happen (the median is kept), but never a NaN side
+            offsets[key] = (0.0, length / 2.0)
+            continue
         if key in ("top", "bottom") and cs.size >= 3:
             slope, icpt = np.polyfit(cs, es, 1)
             # offset along the outward normal grows with s: rotate the side direction.
