@@ -26,7 +26,9 @@ from .experiments import (ExperimentSpec, experiment_toml, protocol_parameters, 
 
 TABLE_ONE_PAIRS = ((2.0, 5.0), (2.0, 4.0), (3.0, 5.0), (2.0, 3.0), (3.0, 4.0))  # [mm]
 TABLE_ONE_LENGTHS_CM = (46.0, 76.0, 130.0, 185.0, 246.0)
-CONTINUUM_ROCKS = 30  # the continuum control needs ~30 legs to plateau in a 46 cm tube
+# The continuum control needs 40-60 legs to plateau in a 46 cm tube (the paper rocked "until
+# the particle distribution no longer changes"); at 30, three Table I runs are inconclusive.
+CONTINUUM_ROCKS = 60
 
 
 def parse_size_ratios(tokens, *, large_mm: float = 5.0) -> list[tuple[float, float]]:

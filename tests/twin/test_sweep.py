@@ -24,7 +24,7 @@ def test_default_specs_are_table_one():
     assert len(specs) == 25
     assert {round(s.small_mm / s.large_mm, 2) for s in specs} == {0.4, 0.5, 0.6, 0.67, 0.75}
     assert {s.length_cm for s in specs} == {46, 76, 130, 185, 246}
-    assert {s.rocks for s in specs} == {30}
+    assert {s.rocks for s in specs} == {60}
     assert {s.rocks for s in sweep_specs(fidelity="periodic")} == {12}
 
 

@@ -17,8 +17,8 @@ def add_parser(subparsers):
     parser.add_argument("--concentration", type=float, default=0.5,
                         help="input fraction of small beads by volume (0.5)")
     parser.add_argument("--rocks", type=int, default=None,
-                        help="rocks per trial (12; 30 at the continuum rung, whose control "
-                        "needs ~30 legs to plateau in a 46 cm tube)")
+                        help="rocks per trial (12; 60 at the continuum rung, whose control "
+                        "needs 40-60 legs to plateau in a 46 cm tube)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
                         default="continuum",
                         help="model rung (continuum; periodic is not wired up yet)")

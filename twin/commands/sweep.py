@@ -18,7 +18,7 @@ def add_parser(subparsers):
     parser.add_argument("--concentration", type=float, default=0.5,
                         help="input fraction of small beads by volume (0.5)")
     parser.add_argument("--rocks", type=int, default=None,
-                        help="rocks per trial (30 at the continuum rung, else 12)")
+                        help="rocks per trial (60 at the continuum rung, else 12)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
                         default="continuum",
                         help="model rung (continuum; tube runs the DEM, hours per long tube; "
