@@ -22,7 +22,7 @@ from .state import ParticleState
 
 __all__ = ["save_checkpoint", "load_checkpoint"]
 
-FORMAT = 1
+FORMAT = 2
 
 
 def save_checkpoint(sim, path) -> os.PathLike:
@@ -103,7 +103,7 @@ def load_checkpoint(path, *, gravity=None, checkpoint_dir=None, threads=None):
         sim._chunk_bounds[:] = arrays["engine_chunk_bounds"]
     else:
         from .kernels.cells import balance_chunks
-        balance_chunks(sim._nbr_start, sim._chunk_bounds)
+        balance_chunks(sim._nbr_start, sim._nbr_list, sim._chunk_bounds)
     sim._xref[:] = arrays["engine_xref"]
     sim.step, sim.n_rebuilds = (int(v) for v in arrays["engine_counters"])
     sim.time = float(arrays["engine_time"][0])

@@ -70,6 +70,13 @@ from .timestep import check_time_step, effective_modulus, effective_shear_modulu
 
 __all__ = ["Simulation", "Gravity"]
 
+# Numba's default TBB pool takes ~10 s to shut down at interpreter exit on a loaded 2-core
+# machine; the simple workqueue layer does not (and the engine never nests parallel
+# regions or calls kernels from several Python threads). An explicit
+# NUMBA_THREADING_LAYER wins. (Better placed in twin/kernels/_jit.py: asked of the lead.)
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
+
 _AXES = "xyz"
 
 
@@ -277,7 +284,7 @@ class Simulation:
         self._nbr_list = np.zeros(max(16 * n, 16), np.int64)
         self._nbr_slot = np.full(self._nbr_list.size, -1, np.int64)
         c = integration.threads
-        self._chunk_bounds = np.zeros(c + 1, np.int64)
+        self._chunk_bounds = np.zeros((c, 3), np.int64)
         self._fbuf = np.zeros((c, n, 3))
         self._tbuf = np.zeros((c, n, 3))
         self._status = np.zeros((c, 3), np.int64)
@@ -355,7 +362,7 @@ class Simulation:
         self._k["fill_neighbours"](*args, self._nbr_start, self._nbr_list)
         self._k["attach_history"](self._nbr_start, self._nbr_list, st.partner, st.shear,
                                   self._nbr_slot)
-        _cells.balance_chunks(self._nbr_start, self._chunk_bounds)
+        _cells.balance_chunks(self._nbr_start, self._nbr_list, self._chunk_bounds)
         self._xref[:] = st.positions
         self.n_rebuilds += 1
 
@@ -372,8 +379,9 @@ class Simulation:
         self._check("pair")
         wy, wg, wb, wm, wr = self._wall
         self._k["finish_step"](
-            dt, g, self._fbuf, self._tbuf, st.positions, st.velocities, st.angular_velocities,
-            st.forces, st.torques, st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species,
+            dt, g, self._fbuf, self._tbuf, self._chunk_bounds, st.positions, st.velocities,
+            st.angular_velocities, st.forces, st.torques, st.radii, st.mass, st.inv_mass,
+            st.inv_inertia, st.species,
             self._wall_axis, self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
             integ.clip_attraction, integ.max_overlap_fraction, st.wall_shear, self._status)
         self._check("finish")

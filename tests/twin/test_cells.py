@@ -64,12 +64,16 @@ def test_frozen_pairs_are_skipped(rng):
     assert got == brute(x, r, length, np.zeros(3, bool), 0.0002, inv_mass)
 
 
-def test_balance_chunks_splits_work_evenly():
+def test_balance_chunks_splits_work_evenly_and_bounds_the_touched_rows():
+    # 1000 rows with 7 neighbours each, j in i+1 .. i+7 (capped at 999)
     start = np.r_[0, np.cumsum(np.full(1000, 7))].astype(np.int64)
-    bounds = np.zeros(5, np.int64)
-    cells.balance_chunks(start, bounds)
-    assert bounds[0] == 0 and bounds[-1] == 1000
-    assert np.all(np.abs(np.diff(bounds) - 250) <= 1)
+    nbr = np.minimum(np.repeat(np.arange(1000), 7) + np.tile(np.arange(1, 8), 1000), 999)
+    bounds = np.zeros((4, 3), np.int64)
+    cells.balance_chunks(start, nbr, bounds)
+    assert bounds[0, 0] == 0 and bounds[-1, 1] == 1000
+    np.testing.assert_array_equal(bounds[1:, 0], bounds[:-1, 1])  # contiguous
+    assert np.all(np.abs(bounds[:, 1] - bounds[:, 0] - 250) <= 1)
+    np.testing.assert_array_equal(bounds[:, 2], np.minimum(bounds[:, 1] + 7, 1000))
 
 
 def test_permute_moves_history_to_the_new_lower_index():

@@ -163,20 +163,30 @@ def prefix_sum(counts, nbr_start):
 
 
 @njit(**JIT)
-def balance_chunks(nbr_start, chunk_bounds):
-    """Split rows into len(chunk_bounds)-1 contiguous chunks of about equal work
-    (list entries + 1 per row)."""
+def balance_chunks(nbr_start, nbr_list, chunk_bounds):
+    """Split rows into C contiguous chunks of about equal work (list entries + 1 per row).
+
+    chunk_bounds (C, 3) int64: rows [start, stop) of chunk c, and ``touch`` such that the
+    chunk's pair forces only land on rows [start, touch) (its rows and their j > i).
+    """
     n = nbr_start.shape[0] - 1
-    n_chunks = chunk_bounds.shape[0] - 1
+    n_chunks = chunk_bounds.shape[0]
     total = nbr_start[n] + n
-    chunk_bounds[0] = 0
     i = 0
-    for c in range(1, n_chunks):
-        target = (total * c) // n_chunks
-        while i < n and nbr_start[i] + i < target:
-            i += 1
-        chunk_bounds[c] = i
-    chunk_bounds[n_chunks] = n
+    for c in range(n_chunks):
+        chunk_bounds[c, 0] = i
+        if c == n_chunks - 1:
+            i = n
+        else:
+            target = (total * (c + 1)) // n_chunks
+            while i < n and nbr_start[i] + i < target:
+                i += 1
+        chunk_bounds[c, 1] = i
+        touch = i
+        for e in range(nbr_start[chunk_bounds[c, 0]], nbr_start[i]):
+            if nbr_list[e] + 1 > touch:
+                touch = nbr_list[e] + 1
+        chunk_bounds[c, 2] = touch
 
 
 @njit(**JIT_INLINE)

@@ -229,11 +229,11 @@ def _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species
                 gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf, tbuf, status):
     fb = fbuf[c]
     tb = tbuf[c]
-    for i in range(positions.shape[0]):
+    for i in range(chunk_bounds[c, 0], chunk_bounds[c, 2]):
         for a in range(3):
             fb[i, a] = 0.0
             tb[i, a] = 0.0
-    _pair_rows(chunk_bounds[c], chunk_bounds[c + 1], positions, velocities, omegas, radii,
+    _pair_rows(chunk_bounds[c, 0], chunk_bounds[c, 1], positions, velocities, omegas, radii,
                mass, inv_mass, species, nbr_start, nbr_list, nbr_slot, partner, shear,
                box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
                max_overlap_fraction, fb, tb, status[c])
@@ -246,12 +246,12 @@ def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
                 fbuf, tbuf, status):
     """All pair forces of a half Verlet list, one force buffer per chunk of rows.
 
-    Chunk c handles rows chunk_bounds[c]..chunk_bounds[c+1] and writes only fbuf[c],
-    tbuf[c] (C, N, 3) and the history rows it owns, so the threads never race and the
-    result depends on the chunk count only. status (C, 3) int64: first trouble per chunk.
+    Chunk c handles rows chunk_bounds[c, 0]..chunk_bounds[c, 1] and writes only rows
+    [chunk_bounds[c, 0], chunk_bounds[c, 2]) of fbuf[c], tbuf[c] (C, N, 3) and the history
+    rows it owns, so the threads never race and the result depends on the chunk count only. status (C, 3) int64: first trouble per chunk.
     Tables ystar, gstar, beta, mu, mu_roll are (S, S); periodic (3,) bool; box_len (3,) [m].
     """
-    for c in prange(chunk_bounds.shape[0] - 1):
+    for c in prange(chunk_bounds.shape[0]):
         _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
                     nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
                     periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
@@ -264,7 +264,7 @@ def pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, spe
                        periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
                        max_overlap_fraction, fbuf, tbuf, status):
     """:func:`pair_forces` without threads (same chunks, same result bit for bit)."""
-    for c in range(chunk_bounds.shape[0] - 1):
+    for c in range(chunk_bounds.shape[0]):
         _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
                     nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
                     periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,

@@ -110,8 +110,8 @@ def kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_ma
 
 
 @njit(**JIT_INLINE)
-def _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
-                  radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                  forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
                   wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
                   max_overlap_fraction, wall_shear, status):
     n = positions.shape[0]
@@ -123,6 +123,8 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, for
     for i in range(start, stop):
         fx = fy = fz = tx = ty = tz = 0.0
         for b in range(n_buf):
+            if i < chunk_bounds[b, 0] or i >= chunk_bounds[b, 2]:
+                continue  # pair chunk b never touches row i (its buffer is stale there)
             fx += fbuf[b, i, 0]
             fy += fbuf[b, i, 1]
             fz += fbuf[b, i, 2]
@@ -164,31 +166,32 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, for
 
 
 @njit(**JIT_PARALLEL)
-def finish_step(dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
-                radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+def finish_step(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas, forces,
+                torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
                 wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
                 max_overlap_fraction, wall_shear, status):
     """F(n+1) = sum of pair buffers + walls + m g; then the second half kick, in place.
 
-    gravity (3,) [m/s^2]; fbuf, tbuf (C, N, 3) per-chunk pair forces [N] / torques [N m];
+    gravity (3,) [m/s^2]; fbuf, tbuf (C, N, 3) per-chunk pair forces [N] / torques [N m],
+    valid on rows chunk_bounds[c, 0] <= i < chunk_bounds[c, 2] (see pair_forces);
     status (C, 3) as in :func:`kick_drift` plus OVERLAP from the walls.
     """
     for c in prange(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
-                      radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
                       wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
                       clip, max_overlap_fraction, wall_shear, status)
 
 
 @njit(**JIT)
-def finish_step_serial(dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces,
-                       torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+def finish_step_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                       forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
                        wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
                        wall_mu_roll, clip, max_overlap_fraction, wall_shear, status):
     """:func:`finish_step` without threads."""
     for c in range(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, positions, velocities, omegas, forces, torques,
-                      radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
                       wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
                       clip, max_overlap_fraction, wall_shear, status)
 
@@ -260,7 +263,8 @@ def advance_serial(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions
                            max_overlap_fraction, fbuf, tbuf, status)
         if _tripped(status):
             return done, GUARD
-        finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, positions, velocities, omegas,
+        finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds,
+                           positions, velocities, omegas,
                            forces, torques, radii, mass, inv_mass, inv_inertia, species,
                            wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
                            wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
@@ -296,7 +300,8 @@ def advance_threaded(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positio
                     status)
         if _tripped(status):
             return done, GUARD
-        finish_step(dt, gravity_steps[s], fbuf, tbuf, positions, velocities, omegas, forces,
+        finish_step(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds,
+                           positions, velocities, omegas, forces,
                     torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
                     wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
                     wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
