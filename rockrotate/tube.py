@@ -147,7 +147,7 @@ def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
 # --------------------------------------------------------------------------- detection
 _COARSE_SIDE = 800      # strided copy's longer side [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
-_MIN_CONTRAST = 3.0     # textured interior over untextured surroundings, std ratio [-]
+_MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
