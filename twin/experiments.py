@@ -795,6 +795,8 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     bead = Material(restitution=tube_config.restitution,
                     youngs_modulus=tube_config.youngs_modulus)
     parameters = {"tube_rung": asdict(tube_config), "material": asdict(bead),
+                  "tube": {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in asdict(tube).items()},
                   "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
     toml = twin_toml(spec, parameters)
     marker = out / "twin.toml"
