@@ -375,7 +375,7 @@ def _kmeans_pp(x, counts, k, rng):
     return centres, np.array(covs), weights / weights.sum()
 
 
-_EM_BIN = (0.15, 0.15, 0.08)   # bin size of the points the mixture is fitted to (u1, u2, w)
+_EM_BIN = (0.2, 0.2, 0.1)   # bin size of the points the mixture is fitted to (u1, u2, w)
 
 
 def _binned(x):
@@ -439,7 +439,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
     for round_ in range(rounds):
         means, covs, weights = _em(x, counts, means, covs, weights,
-                                   n_iter=40 if round_ == 0 else 12)
+                                   n_iter=30 if round_ == 0 else 10)
         for s in samples:
             log_r, _ = _log_resp(corrected(s), means, covs, weights)
             # the first image's field has no constant (the mixture's w is relative to it)
