@@ -378,7 +378,10 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         2 useful cells.
     """
     prep = _prepare(image, roi=roi, scale=scale)
-    rows, cols = _resolve_grid(grid, cell_px, prep.tube)
+    try:
+        rows, cols = _resolve_grid(grid, cell_px, prep.tube)
+    except RockrotateError as error:
+        raise RockrotateError(f"{prep.name}: {error}") from None
     if calibration is not None:
         model = calibration if isinstance(calibration, ColourModel) else ColourModel.load(
             calibration)

@@ -93,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
         print(_table(rows))
     failed = [r for r in rows if r["error"] is not None]
     for r in failed:
-        print(f"rockrotate: {r['path']}: {r['error']}", file=sys.stderr)
+        named = r["error"].startswith(r["path"])
+        print(f"rockrotate: {r['error'] if named else r['path'] + ': ' + r['error']}",
+              file=sys.stderr)
     return 3 if failed else 0
 
 
