@@ -15,6 +15,11 @@ against a practical margin measured in units of the control plateau (the segrega
 4. **segregated** if the whole interval of control - rock_rotate lies inside
    +-``relative_margin`` (two one-sided tests);
 5. otherwise **inconclusive**, with the reason.
+
+Effect claims (drift, boundary, mixed) use ``VerdictRules.confidence`` (0.99) intervals and
+the equivalence claim (segregated) ``equivalence_confidence`` (0.95); the defaults and their
+measured error rates are documented in :class:`rockrotate.config.VerdictRules`. Plateau
+windows shorter than 20 steps share the experiment's pooled lag-1 autocorrelation.
 """
 from __future__ import annotations
 

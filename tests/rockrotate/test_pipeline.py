@@ -126,16 +126,19 @@ def test_boundary_experiment_is_boundary(tmp_path):
 
 
 @pytest.mark.slow
-def test_batch_on_a_dask_local_cluster(painted, tmp_path):
+def test_batch_on_a_dask_local_cluster(painted, tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
+    from rockrotate.cli import main
+
     root = tmp_path / "root"
     shutil.copytree(painted[0] / "exp-segregated", root / "exp-segregated")
+    out = tmp_path / "dask-out"
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
-        result = analyze_batch(root, AnalysisConfig(progress=False),
-                               out=tmp_path / "dask-out", scheduler=client)
-    assert not result.failed, result.failures
-    assert list(result.summary["verdict"]) == ["segregated"]
-    assert (tmp_path / "dask-out" / "summary.csv").exists()
-    assert (tmp_path / "dask-out" / "exp-segregated-analysis" / "report.html").exists()
+                                  dashboard_address=None) as cluster:
+        # The CLI path: --scheduler ADDRESS connects its own client to the cluster.
+        code = main(["analyze", str(root), "--batch", "--scheduler",
+                     cluster.scheduler_address, "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["verdict"]) == ["segregated"]
+    assert (out / "exp-segregated-analysis" / "report.html").exists()
