@@ -1,4 +1,4 @@
-"""Verdicts from I_s series: mixed, segregated, boundary or inconclusive (Sec. VI, made statistical).
+"""Verdicts from I_s series: mixed, segregated, boundary or inconclusive (Sec. VI, statistical).
 
 The paper calls an experiment *mixed* when the equilibrium I_s of the rock-and-rotate trial is
 below that of the control, *segregated* when the two are indistinguishable, and *boundary*
@@ -29,7 +29,6 @@ from dataclasses import asdict, dataclass, field
 import pandas as pd
 
 from .config import VerdictRules
-from .errors import RockrotateError
 from .series import (OWN_AUTOCORRELATION_STEPS, SIDES, TRIALS, Plateau, detect_plateau,
                      pooled_autocorrelation, split_series, t_quantile)
 

@@ -62,16 +62,18 @@ def check_summary(frame: pd.DataFrame, *, source: str = "summary") -> pd.DataFra
     bad = (out["concentration"] >= 1) | (out["small_mm"] >= out["large_mm"])
     if bad.any():
         row = int(np.flatnonzero(bad.to_numpy())[0])
+        values = out.iloc[row][list(SUMMARY_COLUMNS)].to_dict()
         raise RockrotateError(f"{source}: row {row + 1}: need small_mm < large_mm and "
-                              f"concentration < 1, got {out.iloc[row][list(SUMMARY_COLUMNS)].to_dict()}")
+                              f"concentration < 1, got {values}")
     ratio = out["small_mm"] / out["large_mm"]
     if "size_ratio" in out.columns:
         given = pd.to_numeric(out["size_ratio"], errors="coerce")
         off = ~(np.abs(given - ratio) <= 0.01)
         if off.any():
             row = int(np.flatnonzero(off.to_numpy())[0])
-            raise RockrotateError(f"{source}: row {row + 1}: size_ratio {frame['size_ratio'].iloc[row]}"
-                                  f" disagrees with small_mm/large_mm = {ratio.iloc[row]:.4f}")
+            raise RockrotateError(f"{source}: row {row + 1}: size_ratio "
+                                  f"{frame['size_ratio'].iloc[row]} disagrees with "
+                                  f"small_mm/large_mm = {ratio.iloc[row]:.4f}")
     out["size_ratio"] = ratio
     out["x"] = boundary_constant(out)
     return out
@@ -250,20 +252,22 @@ def fit_summary(summary: pd.DataFrame) -> FitResult:
     if len(fits) == 1:
         beta = alpha = None
         k_rows = np.full(len(used), main.K)
+        k_paper = float(theory.model_constant(theory.PAPER_BETA, theory.PAPER_ALPHA,
+                                              concentrations[0]))
         note = (f"all experiments are at c = {concentrations[0]:g}, where Eq. 16 depends on "
                 f"beta and alpha only through K = beta + (1 - c) alpha; beta and alpha cannot be "
                 f"fitted separately, so only K is reported (the paper's beta = "
-                f"{theory.PAPER_BETA:g}, alpha = {theory.PAPER_ALPHA:g} give K = "
-                f"{float(theory.model_constant(theory.PAPER_BETA, theory.PAPER_ALPHA, concentrations[0])):g})")
+                f"{theory.PAPER_BETA:g}, alpha = {theory.PAPER_ALPHA:g} give K = {k_paper:g})")
     else:
         one_minus_c = 1.0 - np.array([f.concentration for f in fits])
         design = np.c_[np.ones_like(one_minus_c), one_minus_c]
         (beta, alpha), *_ = np.linalg.lstsq(design, np.array([f.K for f in fits]), rcond=None)
         beta, alpha = float(beta), float(alpha)
+        how = "exact through two points" if len(fits) == 2 else "residuals in by_concentration"
         k_rows = theory.model_constant(beta, alpha, used["concentration"].to_numpy())
         note = (f"{len(fits)} concentrations ({', '.join(f'{c:g}' for c in concentrations)}): "
                 f"K fitted at each, then beta and alpha by least squares of K_c = beta + "
-                f"(1 - c) alpha ({'exact through two points' if len(fits) == 2 else 'residuals in by_concentration'}); "
+                f"(1 - c) alpha ({how}); "
                 f"K and K_interval are those at c = {main.concentration:g}")
     if main.alternatives:
         note += (f"; {main.alternatives} other K range(s) misclassify equally few "

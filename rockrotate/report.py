@@ -81,8 +81,9 @@ def plot_series(table: pd.DataFrame, *, verdict: Any = None, ax=None, title: str
         offset = spans[trial][1] + 1
     if "control" in spans and "rock_rotate" in spans:
         ax.axvline(spans["control"][0] - 0.5, color="0.4", linewidth=1, linestyle=":")
-        ax.text(spans["control"][0] - 0.3, 0.98, "control starts", transform=ax.get_xaxis_transform(),
-                va="top", ha="left", fontsize=8, color="0.3")
+        ax.text(spans["control"][0] - 0.3, 0.98, "control starts",
+                transform=ax.get_xaxis_transform(), va="top", ha="left", fontsize=8,
+                color="0.3")
     ax.set_xlabel("step (rock number; control after rock-and-rotate)")
     ax.set_ylabel("intensity of segregation $I_s$")
     ax.set_ylim(bottom=0)

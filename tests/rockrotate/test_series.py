@@ -22,7 +22,8 @@ def test_mser_finds_end_of_a_noise_free_transient():
     x = np.r_[np.linspace(0.05, 0.4, 6, endpoint=False), np.full(14, 0.4)]
     assert mser_truncation(x) == 6
     plateau = detect_plateau(x)
-    assert plateau.mean == pytest.approx(0.4, abs=1e-15) and plateau.uncertainty < 1e-15 and plateau.steps == 14
+    assert plateau.mean == pytest.approx(0.4, abs=1e-15)
+    assert plateau.uncertainty < 1e-15 and plateau.steps == 14
 
 
 def test_constant_series_starts_at_zero():
