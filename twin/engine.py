@@ -19,7 +19,7 @@ Build a run from arrays, materials, a container and gravity, run it, read it bac
                      velocities=None, angular_velocities=None,   # (N, 3) [m/s], [rad/s]
                      frozen=None,                         # (N,) bool: wall-roughness beads
                      box=box,                             # Box or Tube
-                     gravity=(0.0, 0.0, -9.81),           # vector, callable g(t), or (times, vectors)
+                     gravity=(0.0, 0.0, -9.81),           # vector, g(t), or (times, vectors)
                      integration=Integration(dt=1e-5, threads=2))
     sim.run(20000)                                        # raises SimulationError on a guard
     sim.run(1000, callback=f, every=100)                  # f(sim) every 100 steps
@@ -55,7 +55,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numba
 import numpy as np

@@ -1,4 +1,4 @@
-"""Sphere-plane walls of the tube: Hertz equilibrium, every wall pushes inward, per-wall friction."""
+"""Sphere-plane walls of the tube: Hertz equilibrium, inward push, per-wall friction, roughness."""
 import math
 
 import numpy as np

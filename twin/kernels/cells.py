@@ -11,11 +11,7 @@ import math
 from numba import njit, prange
 
 from ._jit import JIT, JIT_PARALLEL
-
-# helpers called per bead or per pair: inlined, so that no array arguments are
-# reference-counted on every call (that costs ~40 ns per array argument)
-JIT_INLINE = {**JIT, "inline": "always"}
-from .contact import OK, OVERFLOW, min_image
+from .contact import JIT_INLINE, OK, OVERFLOW, min_image
 
 
 @njit(**JIT)

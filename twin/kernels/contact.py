@@ -111,8 +111,9 @@ def rolling_torque(mu_r, reff, fn, wx, wy, wz):
 
 @njit(**JIT_INLINE)
 def min_image(d, length, periodic):
-    """Minimum-image component of a separation d [m] along an axis of period ``length``."""
-    if periodic:
+    """Minimum-image component of a separation d [m] along an axis of period ``length``
+    (the image shift is skipped, bit-identically, when |d| is already below length/2)."""
+    if periodic and (d >= 0.5 * length or d < -0.5 * length):
         return d - length * math.floor(d / length + 0.5)
     return d
 
@@ -248,7 +249,8 @@ def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
 
     Chunk c handles rows chunk_bounds[c, 0]..chunk_bounds[c, 1] and writes only rows
     [chunk_bounds[c, 0], chunk_bounds[c, 2]) of fbuf[c], tbuf[c] (C, N, 3) and the history
-    rows it owns, so the threads never race and the result depends on the chunk count only. status (C, 3) int64: first trouble per chunk.
+    rows it owns, so the threads never race and the result depends on the chunk count only.
+    status (C, 3) int64: first trouble per chunk.
     Tables ystar, gstar, beta, mu, mu_roll are (S, S); periodic (3,) bool; box_len (3,) [m].
     """
     for c in prange(chunk_bounds.shape[0]):

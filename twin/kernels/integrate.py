@@ -16,11 +16,7 @@ import math
 from numba import njit, prange
 
 from ._jit import JIT, JIT_PARALLEL
-
-# helpers called per bead or per pair: inlined, so that no array arguments are
-# reference-counted on every call (that costs ~40 ns per array argument)
-JIT_INLINE = {**JIT, "inline": "always"}
-from .contact import pair_forces, pair_forces_serial
+from .contact import JIT_INLINE, pair_forces, pair_forces_serial
 from .walls import bead_wall_forces
 
 OK = 0
@@ -111,9 +107,9 @@ def kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_ma
 
 @njit(**JIT_INLINE)
 def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                  forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
-                  wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
-                  max_overlap_fraction, wall_shear, status):
+                  forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                  wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                  wall_mu_roll, clip, max_overlap_fraction, wall_shear, status):
     n = positions.shape[0]
     n_buf = fbuf.shape[0]
     n_chunks = status.shape[0]
@@ -178,9 +174,9 @@ def finish_step(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, om
     """
     for c in prange(status.shape[0]):
         _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
-                      wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
-                      clip, max_overlap_fraction, wall_shear, status)
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
 
 
 @njit(**JIT)
@@ -191,9 +187,9 @@ def finish_step_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocit
     """:func:`finish_step` without threads."""
     for c in range(status.shape[0]):
         _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
-                      wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll,
-                      clip, max_overlap_fraction, wall_shear, status)
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
 
 
 @njit(**JIT)

@@ -11,12 +11,7 @@ ordinary beads for the pair kernel; see :func:`twin.scenes.frozen_bead_layer`.
 """
 from numba import njit
 
-from ._jit import JIT
-
-# helpers called per bead or per pair: inlined, so that no array arguments are
-# reference-counted on every call (that costs ~40 ns per array argument)
-JIT_INLINE = {**JIT, "inline": "always"}
-from .contact import OK, OVERLAP, hertz_mindlin, rolling_torque
+from .contact import JIT_INLINE, OK, OVERLAP, hertz_mindlin, rolling_torque
 
 
 @njit(**JIT_INLINE)
