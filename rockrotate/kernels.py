@@ -16,9 +16,27 @@ JIT = dict(nogil=True, cache=True, error_model="numpy")
 JIT_PARALLEL = {**JIT, "parallel": True}
 
 
+@njit(**JIT)
+def _label_at(rgb, row, col, tabs, lut, off1, off2, off3, shift, w_scale, sat):
+    """LUT label of image pixel (row, col) under illumination shift ``shift``; 0 outside."""
+    if row < 0 or row >= rgb.shape[0] or col < 0 or col >= rgb.shape[1]:
+        return 0
+    r = rgb[row, col, 0]
+    g = rgb[row, col, 1]
+    b = rgb[row, col, 2]
+    if r >= sat or g >= sat or b >= sat:
+        return 0
+    nu = lut.shape[0]
+    nw = lut.shape[2]
+    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
+    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0), nu - 1)
+    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3 - shift * w_scale), 0), nw - 1)
+    return lut[i1, i2, i3]
+
+
 @njit(**JIT_PARALLEL)
 def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
-                  row_counts, labels, write_labels, brightness):
+                  row_counts, labels, write_labels, brightness, context):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
@@ -50,6 +68,11 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
     write_labels : bool
     brightness : (n_rows, n_cols) float32, or (1, 1)
         Output with the labels: illumination-corrected log brightness ``w - f``.
+    context : (3,) float64
+        ``[label, w_min, distance]``: a pixel the table calls neither but brighter than
+        ``w_min`` becomes ``label`` when at least three of the four pixels ``distance`` px
+        away (left, right, up, down) are ``label`` (a highlight on a dark bead is surrounded
+        by the bead); label 0 disables this.
 
     Returns
     -------
@@ -71,6 +94,9 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
     x0 = int(ox)
     y0 = int(oy)
     inv_cols = 1.0 / n_cols
+    ctx_label = int(context[0])
+    ctx_w = context[1]
+    ctx_d = int(context[2])
     outside = 0
     for i in prange(n_rows):
         q = (i + 0.5) / n_rows - 0.5
@@ -102,6 +128,16 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
                     i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3
                                      - shift * w_scale), 0), nw - 1)
                     label = lut[i1, i2, i3]
+                    if label == 0 and ctx_label > 0:
+                        wv = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
+                        if wv >= ctx_w:
+                            hits = 0
+                            for dr, dc in ((0, -ctx_d), (0, ctx_d), (-ctx_d, 0), (ctx_d, 0)):
+                                if _label_at(rgb, row + dr, col + dc, tabs, lut, off1, off2,
+                                             off3, shift, w_scale, sat) == ctx_label:
+                                    hits += 1
+                            if hits >= 3:
+                                label = ctx_label
                 if write_labels:
                     brightness[i, j] = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
             else:

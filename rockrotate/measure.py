@@ -7,6 +7,7 @@ the image), :mod:`rockrotate.grid` (cells) and :mod:`rockrotate.mixing` (indices
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -27,6 +28,7 @@ from .tube import TubeGeometry, find_tube, tube_from_roi
 __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
 
 SAMPLE_PIXELS = 8_000   # tube pixels drawn to fit the colour model [-]
+CONTEXT_PX = 3           # default probe distance of the dark-bead highlight rule [px]
 _SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones
 
 
@@ -220,8 +222,13 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
     out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
     bright = np.zeros(tube.shape if labels else (1, 1), dtype=np.float32)
+    context = np.zeros(3)
+    if model.dark_floor is not None:
+        # same-hue pair (e.g. black and white): highlights on the dark beads by context
+        context = np.array([float(model.dark_floor[0]), float(model.dark_floor[2]),
+                            float(model.context_px or CONTEXT_PX)])
     classify_tube(rgb, tabs, frame, poly_matrix(coef), lut, offsets, int(np.iinfo(rgb.dtype).max),
-                  row_cell, col_cell, row_counts, out, labels, bright)
+                  row_cell, col_cell, row_counts, out, labels, bright, context)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     counts = np.add.reduceat(row_counts, edges, axis=0)
     if brightness:
@@ -291,6 +298,10 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
             a = np.array([v for v, _ in faces[k]])
             n = np.array([m for _, m in faces[k]], dtype=float)
             typical[k] = float(np.sum(a * n) / n.sum())
+    if typical:
+        # lit face ~ (0.68 r)^2 pi for these shaded spheres; probe half a small radius away
+        radius = math.sqrt(min(typical.values()) / math.pi) / 0.68
+        model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 8)))
     if 1 in typical and 2 in typical and typical[1] > typical[2]:
         return model.swapped()
     return model

@@ -144,6 +144,9 @@ class ColourModel:
         Hues too alike (e.g. black and white): ``(label, floor, core_w)`` of the darker
         colour; pixels between its floor (minimum-error threshold against the shadow below)
         and its core brightness are that colour.
+    context_px : int or None
+        Probe distance [px] of the rule that gives a highlight on a dark bead to the bead
+        (about half a small bead's radius, from the bead sizes); None: the default.
     """
 
     means: tuple
@@ -156,6 +159,7 @@ class ColourModel:
     shade_floor: tuple | None = None
     cores: tuple | None = None
     dark_floor: tuple | None = None
+    context_px: int | None = None
     _arrays: dict = field(default=None, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self):
@@ -209,7 +213,8 @@ class ColourModel:
                     colour_a=self.colour_a, colour_b=self.colour_b, pinned=bool(self.pinned),
                     shade_floor=None if self.shade_floor is None else list(self.shade_floor),
                     cores=None if self.cores is None else [int(k) for k in self.cores],
-                    dark_floor=None if self.dark_floor is None else list(self.dark_floor))
+                    dark_floor=None if self.dark_floor is None else list(self.dark_floor),
+                    context_px=self.context_px)
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "colour model") -> "ColourModel":
@@ -231,7 +236,9 @@ class ColourModel:
                            int(v) for v in data["cores"]),
                        dark_floor=None if data.get("dark_floor") is None else (
                            int(data["dark_floor"][0]), float(data["dark_floor"][1]),
-                           float(data["dark_floor"][2])))
+                           float(data["dark_floor"][2])),
+                       context_px=None if data.get("context_px") is None else int(
+                           data["context_px"]))
         except RockrotateError as error:
             raise RockrotateError(f"{source}: {error}") from None
         except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -266,7 +273,8 @@ class ColourModel:
                            shade_floor=None if self.shade_floor is None else self.shade_floor[::-1],
                            cores=None if self.cores is None else self.cores[::-1],
                            dark_floor=None if self.dark_floor is None else (
-                               3 - int(self.dark_floor[0]), *self.dark_floor[1:]))
+                               3 - int(self.dark_floor[0]), *self.dark_floor[1:]),
+                           context_px=self.context_px)
 
 
 def lookup_table(model: ColourModel) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:

@@ -128,7 +128,7 @@ def test_classify_kernel_equals_its_python_version(painted, result):
         labels = np.zeros(sub.shape, np.uint8)
         bright = np.zeros(sub.shape, np.float32)
         kernel(painted.image, tabs, frame, poly_matrix(np.asarray(result.illumination)), lut,
-               offsets, 255, row_cell, col_cell, counts, labels, True, bright)
+               offsets, 255, row_cell, col_cell, counts, labels, True, bright, np.zeros(3))
         outs.append((counts, labels, bright))
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     np.testing.assert_array_equal(outs[0][1], outs[1][1])
