@@ -94,3 +94,26 @@ def test_frozen_bead_roughness_holds_and_traps_a_rolling_bead():
     # in a pocket of the layer: 1 to 1.6 mm above the frozen centres, clear of the wall
     assert -0.0075 + 0.001 < sim.positions[-1, 2] < -0.0075 + 0.0017
     assert np.linalg.norm(sim.velocities[-1]) < 1e-4
+
+
+def test_rolling_resistance_decelerates_a_rolling_bead_at_five_sevenths_mu_r_g():
+    # CDT torque mu_r R |F_n| against the spin of a rolling bead: with v = R w,
+    # (m + I/R^2) dv/dt = -mu_r m g, so a = -(5/7) mu_r g. Without it (mu_r = 0) the bead
+    # rolls for ever (bench README).
+    mu_r = 0.05
+    rough = Material(restitution=0.5, youngs_modulus=3e7, friction=0.3, rolling_friction=mu_r)
+    t = tube(screen=rough)
+    d_eq = (MASS * 9.81 / K_WALL) ** (2.0 / 3.0)
+    v0 = 0.1
+    sims = []
+    for material in (rough, MAT):
+        sim = Simulation([[0.005, 0.0, -0.009 + R - d_eq]], [R], materials=material,
+                         box=tube(screen=material), velocities=[[v0, 0, 0]],
+                         angular_velocities=[[0.0, v0 / (R - 0.5 * d_eq), 0.0]],
+                         gravity=(0, 0, -9.81), integration=Integration(dt=1e-5))
+        sim.run(10000)  # 0.1 s
+        sims.append(sim)
+    assert t.screen.rolling_friction == mu_r
+    # 1 % of the 0.035 m/s change: the spring's small stick-slip transient at the start
+    assert sims[0].velocities[0, 0] == pytest.approx(v0 - 5 / 7 * mu_r * 9.81 * 0.1, rel=0.01)
+    assert sims[1].velocities[0, 0] == pytest.approx(v0, rel=1e-3)
