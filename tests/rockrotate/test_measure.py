@@ -134,3 +134,9 @@ def test_classify_kernel_equals_its_python_version(painted, result):
     np.testing.assert_array_equal(outs[0][1], outs[1][1])
     np.testing.assert_allclose(outs[0][2], outs[1][2], rtol=1e-6)
     assert outs[0][1].any()
+
+
+def test_sixteen_bit_input_measures_like_eight_bit(painted, result):
+    # v * 257 maps 8-bit onto 16-bit full scale exactly: same picture, finer table
+    deep = measure_image(painted.image.astype(np.uint16) * 257, grid=GRID)
+    assert abs(deep.intensity_of_segregation - result.intensity_of_segregation) <= 0.002
