@@ -169,7 +169,15 @@ class ExperimentResult:
         return bool(self.failures)
 
     def to_dict(self) -> dict:
-        """The content of ``verdict.json``."""
+        """The content of ``verdict.json``.
+
+        Keys: ``verdict`` (mixed | segregated | boundary | inconclusive), ``reasons``,
+        ``plateaus`` ({trial: {side: {mean, uncertainty, start_step, steps, ...}}}),
+        ``decisions`` (each with estimate, interval, ``statistic``, ``threshold``, rule,
+        passed), ``reference``, ``rules``, ``excluded``, ``experiment`` (metadata with
+        size_ratio, ``f_over_fc``, predicted, boundary_length_cm), ``problems``, ``images``
+        (total, measured), ``config`` and ``rockrotate_version``.
+        """
         config = asdict(self.config)
         return {**self.verdict.to_dict(), "experiment": self.metadata,
                 "problems": list(self.problems),
