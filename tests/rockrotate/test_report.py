@@ -85,3 +85,13 @@ def test_report_renders_in_headless_chromium(tmp_path):
     blue = (np.abs(rgb - [31, 119, 180]).sum(axis=2) < 40).sum()
     red = (np.abs(rgb - [214, 39, 40]).sum(axis=2) < 40).sum()
     assert blue > 200 and red > 200
+
+
+def test_metadata_without_geometry_says_what_is_missing():
+    meta = theory_metadata(Experiment.from_user(small_mm=3, large_mm=5))
+    assert meta["f_over_fc"] is None and meta["predicted"] is None
+    assert "length_cm, height_cm" in meta["theory_note"]
+    full = theory_metadata(Experiment.from_user(small_mm=3, large_mm=5, length_cm=46,
+                                                height_cm=1.8))
+    assert full["f_over_fc"] == pytest.approx(180 / (2.2 * 46 * 0.2), rel=1e-12)
+    assert full["boundary_length_cm"] == pytest.approx(409.0909, abs=1e-3)
