@@ -44,33 +44,40 @@ def read_summary(path: str | Path) -> pd.DataFrame:
 
 
 def check_summary(frame: pd.DataFrame, *, source: str = "summary") -> pd.DataFrame:
-    """Validate a summary table; return a copy with size_ratio and x = K f/f_c added."""
+    """Validate a summary table; return a copy with size_ratio and x = K f/f_c added.
+
+    Only rows with a verdict the fit uses (mixed, segregated, boundary) must have valid
+    numbers; failed or inconclusive experiments may lack metadata and pass through.
+    """
     missing = [c for c in SUMMARY_COLUMNS if c not in frame.columns]
     if missing:
         raise RockrotateError(f"{source}: missing column {missing[0]!r}; needs "
                               f"{', '.join(SUMMARY_COLUMNS)}")
     out = frame.copy()
     out["verdict"] = out["verdict"].astype(str).str.strip().str.lower()
+    relevant = out["verdict"].isin(CLASSES).to_numpy()
     for column in SUMMARY_COLUMNS[:-1]:
         values = pd.to_numeric(out[column], errors="coerce")
-        bad = ~np.isfinite(values.to_numpy(dtype=float)) | (values.to_numpy(dtype=float) <= 0)
+        bad = ~(values.to_numpy(dtype=float) > 0) | ~np.isfinite(values.to_numpy(dtype=float))
+        bad = bad & relevant
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
             raise RockrotateError(f"{source}: row {row + 1}: {column} must be a number > 0, "
                                   f"got {frame[column].iloc[row]}")
         out[column] = values.astype(float)
-    bad = (out["concentration"] >= 1) | (out["small_mm"] >= out["large_mm"])
+    bad = ((out["concentration"] >= 1) | (out["small_mm"] >= out["large_mm"])).to_numpy()
+    bad = bad & relevant
     if bad.any():
-        row = int(np.flatnonzero(bad.to_numpy())[0])
+        row = int(np.flatnonzero(bad)[0])
         values = out.iloc[row][list(SUMMARY_COLUMNS)].to_dict()
         raise RockrotateError(f"{source}: row {row + 1}: need small_mm < large_mm and "
                               f"concentration < 1, got {values}")
     ratio = out["small_mm"] / out["large_mm"]
     if "size_ratio" in out.columns:
         given = pd.to_numeric(out["size_ratio"], errors="coerce")
-        off = ~(np.abs(given - ratio) <= 0.01)
+        off = ~(np.abs(given - ratio) <= 0.01).to_numpy() & relevant & given.notna().to_numpy()
         if off.any():
-            row = int(np.flatnonzero(off.to_numpy())[0])
+            row = int(np.flatnonzero(off)[0])
             raise RockrotateError(f"{source}: row {row + 1}: size_ratio "
                                   f"{frame['size_ratio'].iloc[row]} disagrees with "
                                   f"small_mm/large_mm = {ratio.iloc[row]:.4f}")

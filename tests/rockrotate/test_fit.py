@@ -114,3 +114,15 @@ def test_inconclusive_rows_are_ignored_and_listed():
                                             verdict="inconclusive")])], ignore_index=True)
     result = fit_summary(summary)
     assert result.ignored == [{"row": len(summary), "verdict": "inconclusive"}]
+
+
+def test_failed_rows_without_metadata_do_not_stop_the_fit():
+    # A batch summary row of a failed experiment may have no geometry at all.
+    summary = pd.concat([synthetic_summary(lambda c: 6.0),
+                         pd.DataFrame([dict(small_mm=np.nan, large_mm=np.nan,
+                                            length_cm=np.nan, height_cm=np.nan,
+                                            concentration=np.nan, verdict="failed")])],
+                        ignore_index=True)
+    result = fit_summary(summary)
+    assert result.ignored == [{"row": len(summary), "verdict": "failed"}]
+    assert result.misclassified == []
