@@ -8,6 +8,8 @@
 - :func:`tube_experiment`: the tube rung -- C's DEM engine in the closed tube, driven through
   the protocol by :func:`twin.protocol.run_schedule`, photographed after every rock,
   checkpointed per photograph.
+- The periodic rung (a short periodic slice of the tube, the paper's own DEM) lives in
+  :mod:`twin.periodic` and writes its folders with the same :class:`FolderWriter`.
 - :class:`FolderWriter` writes the DESIGN layout (``rock_rotate/{left,right}/step_NNN.jpg``,
   ``control/...``, ``experiment.toml``) plus label images, ``truth.csv`` and ``twin.toml`` from
   rendered photographs of any rung.
@@ -399,7 +401,8 @@ class ExperimentSpec:
 
 
 def require_fidelity(fidelity: str, *, available=("continuum",)) -> None:
-    """Raise the one-line error for a rung that is not wired up (here: the periodic slice)."""
+    """Raise the one-line error for a rung not in ``available`` (callers list the rungs they
+    run: continuum, periodic and tube are all wired up in the CLI)."""
     _check("fidelity", fidelity, fidelity in FIDELITIES, f"one of {FIDELITIES}")
     if fidelity not in available:
         raise SimulationError(f"--fidelity {fidelity}: {DEM_MISSING}")

@@ -10,7 +10,8 @@ At the continuum rung all unfinished runs are simulated together in one vectoris
 takes a fraction of a second); classifying each run with rockrotate's verdict rules and writing
 its files is then mapped over local worker processes (``workers``) or a dask.distributed cluster
 (``scheduler``). At the tube rung each run is a :func:`twin.experiments.tube_experiment` (DEM,
-hours for long tubes, resumable), mapped the same way.
+hours for long tubes, resumable), mapped the same way; at the periodic rung each run is a
+:func:`twin.periodic.periodic_experiment` (DEM in a short periodic slice, minutes, resumable).
 """
 from __future__ import annotations
 
@@ -130,13 +131,16 @@ def _map(function, jobs, *, workers: int, scheduler: str | None):
         return list(pool.map(function, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
 
 
-def run_sweep(specs, out, *, config=None, tube_config=None, workers: int = 1,
-              scheduler: str | None = None, progress=None) -> pd.DataFrame:
+def run_sweep(specs, out, *, config=None, tube_config=None, periodic_config=None,
+              workers: int = 1, scheduler: str | None = None, progress=None) -> pd.DataFrame:
     """Run (or resume) every spec; write ``out/runs/<name>/`` and ``out/summary.csv``.
 
-    All specs share one fidelity: ``continuum`` (``config``: ContinuumConfig) or ``tube``
-    (``tube_config``: :class:`twin.experiments.TubeConfig`; each run is a
-    :func:`twin.experiments.tube_experiment`, mapped over the workers or the cluster).
+    All specs share one fidelity: ``continuum`` (``config``: ContinuumConfig), ``periodic``
+    (``periodic_config``: :class:`twin.periodic.PeriodicConfig`; each run is a
+    :func:`twin.periodic.periodic_experiment`) or ``tube`` (``tube_config``:
+    :class:`twin.experiments.TubeConfig`; each run is a
+    :func:`twin.experiments.tube_experiment`); DEM runs are mapped over the workers or the
+    cluster.
     Returns the summary table (one row per spec, in order).
     """
     from rockrotate.io.write import write_csv
@@ -149,7 +153,7 @@ def run_sweep(specs, out, *, config=None, tube_config=None, workers: int = 1,
         raise SimulationError("the sweep has no runs (empty --size-ratios or --lengths-cm)")
     fidelities = {spec.fidelity for spec in specs}
     for fidelity in fidelities:
-        require_fidelity(fidelity, available=("continuum", "tube"))
+        require_fidelity(fidelity, available=("continuum", "periodic", "tube"))
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SimulationError("the sweep holds the same experiment twice; check --size-ratios "
@@ -158,6 +162,15 @@ def run_sweep(specs, out, *, config=None, tube_config=None, workers: int = 1,
     if fidelities == {"tube"}:
         return _tube_sweep(specs, out, tube_config=tube_config, workers=workers,
                            scheduler=scheduler, progress=progress)
+    if fidelities == {"periodic"}:
+        from dataclasses import asdict
+
+        from .periodic import PeriodicConfig
+
+        jobs = [(s.to_dict(), asdict(periodic_config or PeriodicConfig()),
+                 str(out / "runs" / s.name)) for s in specs]
+        return _dem_sweep(_periodic_run, jobs, out, workers=workers, scheduler=scheduler,
+                          progress=progress)
     _check_one_fidelity(fidelities)
     config = config or ContinuumConfig()
     parameters = {"continuum": config_dict(config)}
@@ -219,18 +232,34 @@ def _tube_run(job) -> dict:
     return summary_row(record, Path(run_dir), images=2 * spec.rocks, fidelity="tube")
 
 
+def _periodic_run(job) -> dict:
+    """One periodic-rung run (resumes or skips what is done); returns its summary row."""
+    from .periodic import PeriodicConfig, periodic_experiment
+
+    spec_dict, config_dict_, run_dir = job
+    spec = ExperimentSpec(**spec_dict)
+    record = periodic_experiment(spec, run_dir, config=PeriodicConfig(**config_dict_))
+    return summary_row(record, Path(run_dir), images=2 * spec.rocks, fidelity="periodic")
+
+
 def _tube_sweep(specs, out: Path, *, tube_config, workers, scheduler, progress):
     from dataclasses import asdict
-
-    from rockrotate.io.write import write_csv
-    from rockrotate.pipeline import SUMMARY_COLUMNS
 
     from .experiments import TubeConfig
 
     tube_config = tube_config or TubeConfig()
     jobs = [(s.to_dict(), asdict(tube_config), str(out / "runs" / s.name)) for s in specs]
+    return _dem_sweep(_tube_run, jobs, out, workers=workers, scheduler=scheduler,
+                      progress=progress)
+
+
+def _dem_sweep(function, jobs, out: Path, *, workers, scheduler, progress):
+    """Map one DEM run per job; write and return summary.csv."""
+    from rockrotate.io.write import write_csv
+    from rockrotate.pipeline import SUMMARY_COLUMNS
+
     rows = []
-    for row in _map(_tube_run, jobs, workers=workers, scheduler=scheduler):
+    for row in _map(function, jobs, workers=workers, scheduler=scheduler):
         rows.append(row)
         if progress is not None:
             progress(1)

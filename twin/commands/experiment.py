@@ -7,9 +7,11 @@ def add_parser(subparsers):
         "experiment", help="simulate one rock-and-rotate experiment (both trials) into a folder",
         description="Simulate both trials of one tube and mixture and write EXP: truth.csv "
         "(trial, side, step, I_s, row profiles), twin.toml (every parameter, seed, version), "
-        "verdict.json and experiment.toml; with --photographs (always at the tube rung) also "
-        "the photographs in the layout `rockrotate analyze` reads. The tube rung runs the DEM "
-        "engine (hours for long tubes) and resumes from its last photograph.")
+        "verdict.json and experiment.toml; with --photographs (always at the periodic and tube "
+        "rungs) also the photographs in the layout `rockrotate analyze` reads. The periodic "
+        "rung runs the DEM engine in a short periodic slice of the tube (minutes), the tube "
+        "rung in the whole tube (hours for long tubes); both resume from their last "
+        "photograph.")
     parser.add_argument("--small-mm", type=float, required=True, help="small bead diameter [mm]")
     parser.add_argument("--large-mm", type=float, required=True, help="large bead diameter [mm]")
     parser.add_argument("--length-cm", type=float, required=True, help="tube length [cm]")
@@ -21,7 +23,7 @@ def add_parser(subparsers):
                         "needs 40-60 legs to plateau in a 46 cm tube)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
                         default="continuum",
-                        help="model rung (continuum; periodic is not wired up yet)")
+                        help="model rung (continuum)")
     parser.add_argument("--seed", type=int, default=1, help="seed of every random thing (1)")
     parser.add_argument("--photographs", action="store_true",
                         help="also render photographs (wall layers following the model's "
@@ -32,13 +34,18 @@ def add_parser(subparsers):
                         help="sensor noise [grey levels of 255] (2)")
     parser.add_argument("--tilt-in-image", action="store_true",
                         help="show the tube rocked by its rock angle in the photographs")
-    parser.add_argument("--youngs-mpa", type=float, default=30.0,
-                        help="tube rung: bead Young's modulus [MPa] (30, Table II)")
+    parser.add_argument("--youngs-mpa", type=float, default=None,
+                        help="DEM rungs: bead Young's modulus [MPa] (tube: 30, Table II; "
+                        "periodic: 3, softened)")
     parser.add_argument("--restitution", type=float, default=0.5,
-                        help="tube rung: coefficient of restitution (0.5)")
+                        help="DEM rungs: coefficient of restitution (0.5)")
+    parser.add_argument("--slice-cm", type=float, default=3.0,
+                        help="periodic rung: length of the periodic slice [cm] (3)")
     parser.add_argument("--fill", type=float, default=0.5,
-                        help="tube rung: fraction of the packing sites filled (0.5)")
-    parser.add_argument("--threads", type=int, default=2, help="tube rung: engine threads (2)")
+                        help="tube rung: fraction of the packing sites filled; periodic rung: "
+                        "settled bed depth over the tube side (0.5)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
@@ -50,17 +57,19 @@ def run(args) -> int:
 
     from ..experiments import (ExperimentSpec, TubeConfig, require_fidelity, tube_experiment,
                                write_continuum_experiment)
+    from ..periodic import PeriodicConfig, periodic_experiment
     from ..render import Camera
     from ..sweep import CONTINUUM_ROCKS
+    from ..units import CM
 
-    require_fidelity(args.fidelity, available=("continuum", "tube"))
+    require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
     rocks = args.rocks if args.rocks is not None else (
         CONTINUUM_ROCKS if args.fidelity == "continuum" else 12)
     spec = ExperimentSpec(small_mm=args.small_mm, large_mm=args.large_mm,
                           length_cm=args.length_cm, height_cm=args.height_cm,
                           concentration=args.concentration, rocks=rocks,
                           fidelity=args.fidelity, seed=args.seed)
-    photographs = args.photographs or args.fidelity == "tube"
+    photographs = args.photographs or args.fidelity != "continuum"
     camera = Camera(px_per_mm=args.px_per_mm, jpeg_quality=args.jpeg_quality,
                     noise_sigma=args.noise, tilt_in_image=args.tilt_in_image,
                     seed=args.seed) if photographs else None
@@ -72,11 +81,20 @@ def run(args) -> int:
     progress = None if bar is None else bar.update
     try:
         if args.fidelity == "tube":
-            config = TubeConfig(youngs_modulus=args.youngs_mpa * 1e6,
+            youngs_mpa = 30.0 if args.youngs_mpa is None else args.youngs_mpa
+            config = TubeConfig(youngs_modulus=youngs_mpa * 1e6,
                                 restitution=args.restitution, fill=args.fill,
-                                threads=args.threads)
+                                threads=args.threads or 2)
             verdict = tube_experiment(spec, args.out, tube_config=config, camera=camera,
                                       progress=progress)
+        elif args.fidelity == "periodic":
+            youngs_mpa = 3.0 if args.youngs_mpa is None else args.youngs_mpa
+            config = PeriodicConfig(youngs_modulus=youngs_mpa * 1e6,
+                                    restitution=args.restitution, fill=args.fill,
+                                    slice_length=args.slice_cm * CM,
+                                    threads=args.threads or 1)
+            verdict = periodic_experiment(spec, args.out, config=config, camera=camera,
+                                          progress=progress)
         else:
             verdict = write_continuum_experiment(spec, args.out, photographs=photographs,
                                                  camera=camera, progress=progress)

@@ -21,17 +21,22 @@ def add_parser(subparsers):
                         help="rocks per trial (60 at the continuum rung, else 12)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
                         default="continuum",
-                        help="model rung (continuum; tube runs the DEM, hours per long tube; "
-                        "periodic is not wired up yet)")
+                        help="model rung (continuum; periodic runs the DEM in a short periodic "
+                        "slice, minutes per run; tube runs it in the whole tube, hours per "
+                        "long tube)")
     parser.add_argument("--seed", type=int, default=1, help="seed (1)")
     parser.add_argument("--out", required=True, help="sweep folder (runs/ and summary.csv)")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes for the per-run work (1)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="dask.distributed scheduler to run on instead of local workers")
-    parser.add_argument("--youngs-mpa", type=float, default=30.0,
-                        help="tube rung: bead Young's modulus [MPa] (30, Table II)")
-    parser.add_argument("--threads", type=int, default=2, help="tube rung: engine threads (2)")
+    parser.add_argument("--youngs-mpa", type=float, default=None,
+                        help="DEM rungs: bead Young's modulus [MPa] (tube: 30, Table II; "
+                        "periodic: 3, softened)")
+    parser.add_argument("--slice-cm", type=float, default=3.0,
+                        help="periodic rung: length of the periodic slice [cm] (3)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
     return parser
@@ -45,7 +50,7 @@ def run(args) -> int:
     from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
                          sweep_specs)
 
-    require_fidelity(args.fidelity, available=("continuum", "tube"))
+    require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
     pairs = (TABLE_ONE_PAIRS if args.size_ratios is None
              else parse_size_ratios(args.size_ratios, large_mm=args.large_mm))
     lengths = TABLE_ONE_LENGTHS_CM if args.lengths_cm is None else args.lengths_cm
@@ -59,13 +64,22 @@ def run(args) -> int:
 
         bar = tqdm(total=len(specs), desc="runs", unit="run", file=sys.stderr)
     try:
-        tube_config = None
+        tube_config = periodic_config = None
         if args.fidelity == "tube":
             from ..experiments import TubeConfig
 
-            tube_config = TubeConfig(youngs_modulus=args.youngs_mpa * 1e6,
-                                     threads=args.threads)
+            tube_config = TubeConfig(
+                youngs_modulus=(30.0 if args.youngs_mpa is None else args.youngs_mpa) * 1e6,
+                threads=args.threads or 2)
+        elif args.fidelity == "periodic":
+            from ..periodic import PeriodicConfig
+            from ..units import CM
+
+            periodic_config = PeriodicConfig(
+                youngs_modulus=(3.0 if args.youngs_mpa is None else args.youngs_mpa) * 1e6,
+                slice_length=args.slice_cm * CM, threads=args.threads or 1)
         summary = run_sweep(specs, args.out, tube_config=tube_config,
+                            periodic_config=periodic_config,
                             workers=max(1, args.workers), scheduler=args.scheduler,
                             progress=None if bar is None else bar.update)
     finally:
