@@ -204,7 +204,8 @@ class Simulation:
         # time-step check over the species present (smallest radius of each)
         present = np.unique(sp)
         r_min = [float(r[sp == s].min()) for s in present]
-        self.dt_limit = check_time_step(r_min, [materials[s] for s in present], integration)
+        self.dt_limit = check_time_step(r_min, [materials[s] for s in present], integration,
+                                        [wall.material for wall in box.walls])
         r_max_all, r_min_all = float(r.max()), float(r.min())
         skin = integration.skin if integration.skin is not None else 0.2 * r_max_all
         k = integration.max_contacts

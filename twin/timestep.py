@@ -50,12 +50,14 @@ def hertz_time(*, effective_mass: float, effective_radius: float, effective_modu
 
 
 def time_step_limit(radii: Sequence[float], materials: Sequence[Material],
-                    integration: Integration) -> tuple[float, str]:
+                    integration: Integration, wall_materials: Sequence[Material] = ()
+                    ) -> tuple[float, str]:
     """Largest accepted dt [s] over the given species, and which criterion sets it.
 
     radii[s] and materials[s] describe species s (use the smallest radius of a species).
     The limit is min(rayleigh_fraction * T_R, hertz_fraction * t_H(max_speed)) over all
-    species and species pairs; self-pairs use m* = m/2, R* = R/2.
+    species, species pairs (self-pairs use m* = m/2, R* = R/2) and bead-wall contacts
+    (m* = m, R* = R, Y* from the bead and the wall material: a stiff wall shortens it).
     """
     best, why = math.inf, ""
     for r, mat in zip(radii, materials):
@@ -75,13 +77,22 @@ def time_step_limit(radii: Sequence[float], materials: Sequence[Material],
             if limit < best:
                 best, why = limit, (f"{integration.hertz_fraction:g} x Hertz time {t_h:.4g} s "
                                     f"at {integration.max_speed:g} m/s")
+    for r, mat in zip(radii, materials):
+        for wall in wall_materials:
+            t_h = hertz_time(effective_mass=mat.density * 4.0 / 3.0 * math.pi * r ** 3,
+                             effective_radius=r, effective_modulus=effective_modulus(mat, wall),
+                             speed=integration.max_speed)
+            limit = integration.hertz_fraction * t_h
+            if limit < best:
+                best, why = limit, (f"{integration.hertz_fraction:g} x bead-wall Hertz time "
+                                    f"{t_h:.4g} s at {integration.max_speed:g} m/s")
     return best, why
 
 
 def check_time_step(radii: Sequence[float], materials: Sequence[Material],
-                    integration: Integration) -> float:
+                    integration: Integration, wall_materials: Sequence[Material] = ()) -> float:
     """Return the limit [s]; raise SimulationError if dt exceeds it (unless overridden)."""
-    limit, why = time_step_limit(radii, materials, integration)
+    limit, why = time_step_limit(radii, materials, integration, wall_materials)
     if integration.dt > limit and not integration.allow_unsafe_dt:
         raise SimulationError(
             f"dt = {integration.dt:.4g} s exceeds the safe limit {limit:.4g} s "

@@ -46,3 +46,13 @@ def test_hertz_limit_at_high_speed():
     # At 1000 m/s the Hertz time (v^-1/5) drops below the Rayleigh time.
     with pytest.raises(SimulationError, match="Hertz time"):
         check_time_step([R], [REF], Integration(dt=1e-5, max_speed=1000.0))
+
+
+def test_a_stiff_wall_shortens_the_limit():
+    # A 100x stiffer wall: Y* -> ~2 Y*(bead), bead-wall t_H at 1000 m/s becomes the limit.
+    steel = Material(restitution=0.5, youngs_modulus=3e9)
+    fast = Integration(dt=1e-6, max_speed=1000.0)
+    soft_limit = check_time_step([R], [REF], fast)
+    with pytest.raises(SimulationError, match="bead-wall Hertz time"):
+        check_time_step([R], [REF], Integration(dt=0.99 * soft_limit, max_speed=1000.0),
+                        [steel])
