@@ -567,7 +567,7 @@ def _label_components(means, covs, weights, colors, x=None):
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
-    for limit in (max(0.5, 3.0 * spread.min()), np.inf):
+    for limit in (max(0.3, 3.0 * spread.min()), np.inf):
         clusters = _colour_clusters(means, covs, np.flatnonzero(spread <= limit))
         mass = [float(weights[c].sum()) for c in clusters]
         order = [clusters[i] for i in np.argsort(mass)[::-1]]
