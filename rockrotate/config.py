@@ -113,7 +113,9 @@ class Experiment:
     def to_user(self) -> dict[str, Any]:
         """User-facing metadata: small_mm, large_mm, length_cm, height_cm, concentration, name."""
         def unscaled(value, unit):
-            return None if value is None else value / unit
+            # 12 significant digits undo the round-off of the unit conversion (1.8 cm, not
+            # 1.8000000000000003 cm) and keep every digit a user can type.
+            return None if value is None else float(f"{value / unit:.12g}")
 
         return {"name": self.name, "small_mm": unscaled(self.small, MM),
                 "large_mm": unscaled(self.large, MM), "length_cm": unscaled(self.length, CM),

@@ -58,3 +58,9 @@ def test_analysis_config_checks_and_asdict():
         AnalysisConfig(workers=0)
     with pytest.raises(RockrotateError, match="overrides must be"):
         AnalysisConfig(overrides={"length": 1})
+
+
+def test_user_units_round_trip_exactly():
+    user = Experiment.from_user(small_mm=3, large_mm=5, length_cm=46, height_cm=1.8).to_user()
+    assert (user["small_mm"], user["large_mm"], user["length_cm"], user["height_cm"]) == (
+        3.0, 5.0, 46.0, 1.8)
