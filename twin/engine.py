@@ -23,6 +23,7 @@ Build a run from arrays, materials, a container and gravity, run it, read it bac
                      integration=Integration(dt=1e-5, threads=2))
     sim.run(20000)                                        # raises SimulationError on a guard
     sim.run(1000, callback=f, every=100)                  # f(sim) every 100 steps
+    sim.compile()                                         # JIT/cache-load now (before timing)
     sim.positions, sim.velocities, sim.angular_velocities  # (N, 3) copies, input order
     sim.radii, sim.species, sim.time, sim.step             # [m], int, [s], steps done
     sim.kinetic_energy()                                   # (translational, rotational) [J]
@@ -415,28 +416,13 @@ class Simulation:
 
     def _advance(self, n_steps: int):
         """Exactly n_steps steps through the fused kernel, rebuilding lists as it asks."""
-        st = self.state
         dt = self.integration.dt
-        half_skin_sq = (0.5 * self.skin) ** 2
-        integ = self.integration
-        ystar, gstar, beta, mu, mur = self._pair
-        wy, wg, wb, wm, wr = self._wall
-        advance = (_integrate.advance_serial if integ.threads == 1
-                   else _integrate.advance_threaded)
         gravity = np.ascontiguousarray(
             self.gravity.at((self.step + 1 + np.arange(n_steps)) * dt))
         done_total, mid_step = 0, False
         while done_total < n_steps:
-            done, code = advance(
-                n_steps - done_total, mid_step, dt, gravity[done_total:], half_skin_sq,
-                st.positions, st.velocities, st.angular_velocities, st.forces, st.torques,
-                st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species, st.partner,
-                st.shear, st.wall_shear, self._xref, self._lo, self._hi, self._len,
-                self._periodic, self._nbr_start, self._nbr_list, self._nbr_slot,
-                self._chunk_bounds, ystar, gstar, beta, mu, mur, self._wall_axis,
-                self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
-                integ.clip_attraction, integ.max_overlap_fraction, self._fbuf, self._tbuf,
-                self._disp, self._status)
+            done, code = self._call_advance(n_steps - done_total, mid_step,
+                                            gravity[done_total:])
             done_total += done
             self.step += done
             self.time = self.step * dt
@@ -445,6 +431,30 @@ class Simulation:
             mid_step = code == _integrate.NEED_REBUILD
             if mid_step:
                 self._rebuild()
+
+    def _call_advance(self, n_steps, mid_step, gravity):
+        st = self.state
+        integ = self.integration
+        ystar, gstar, beta, mu, mur = self._pair
+        wy, wg, wb, wm, wr = self._wall
+        advance = (_integrate.advance_serial if integ.threads == 1
+                   else _integrate.advance_threaded)
+        return advance(
+            n_steps, mid_step, integ.dt, gravity, (0.5 * self.skin) ** 2,
+            st.positions, st.velocities, st.angular_velocities, st.forces, st.torques,
+            st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species, st.partner,
+            st.shear, st.wall_shear, self._xref, self._lo, self._hi, self._len,
+            self._periodic, self._nbr_start, self._nbr_list, self._nbr_slot,
+            self._chunk_bounds, ystar, gstar, beta, mu, mur, self._wall_axis,
+            self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
+            integ.clip_attraction, integ.max_overlap_fraction, self._fbuf, self._tbuf,
+            self._disp, self._status)
+
+    def compile(self) -> "Simulation":
+        """Compile (or load from cache) the step loop now, without stepping (for timings)."""
+        self._set_threads()
+        self._call_advance(0, False, np.zeros((1, 3)))
+        return self
 
     # ------------------------------------------------------------------ guards
     def _check(self, where):

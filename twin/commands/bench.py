@@ -70,7 +70,7 @@ def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
         scene = bidisperse_reference_scene(particles, size_ratio=size_ratio, dt=dt)
     else:
         scene = reference_scene(particles, dt=dt, sites=sites)
-    sim = scene.simulation(threads=threads)
+    sim = scene.simulation(threads=threads).compile()
     sim.run(warmup)
     start = time.perf_counter()
     sim.run(steps)
