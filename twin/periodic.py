@@ -21,8 +21,11 @@ One leg per rock of :mod:`twin.protocol`: gravity is the protocol's vector at th
 ``(g_y, g_z) -> (-g_y, -g_z)``. The material behaves like a solid during the experiment's turn
 (the paper's premise), so the turn is applied to the bed as the same rigid rotation about the
 tube axis, ``(y, z) -> (-y, -z)``: the bed then lies on the other screen cloth, turned over,
-instead of falling through the empty half of the tube. Every leg starts from rest (the flow of
-the previous rock had stopped), in a fresh engine run (contact histories restart at zero).
+instead of falling through the empty half of the tube. After its flow time a leg's bed comes to
+rest (velocities zeroed, then ``rest_time`` under the leg's gravity less its streamwise
+component, which packs the dilated flowing layer as the stopped flow of the experiment is
+packed); it is photographed then, and the next leg starts from it at rest, in a fresh engine run
+(contact histories restart at zero).
 
 A leg lasts ``t_f = L / U_bar``, with ``U_bar`` measured from the slice itself: the mean
 streamwise (downhill) velocity of the flowing bed during the leg, mass-weighted (the speed of
@@ -75,7 +78,9 @@ class PeriodicConfig:
     restitution : float
         Normal coefficient of restitution of beads and walls [-].
     fill : float
-        Settled bed depth as a fraction of the tube's side [-], in (0, 1).
+        Settled bed depth as a fraction of the tube's side [-], in (0, 1): 0.8 makes the bed
+        as deep as the tube allows (1.4 of the 1.8 cm flow height) while leaving room for the
+        flowing layer to dilate.
     solid_fraction : float
         Solid fraction assumed for the settled bed when counting beads [-].
     threads : int
@@ -90,12 +95,16 @@ class PeriodicConfig:
         Simulated time between U_bar samples [s].
     max_leg_time : float
         Cap on one leg [s] (a bed that does not travel L by then is flagged).
+    rest_time : float
+        After a leg, the bed comes to rest: velocities zeroed, then this long under the leg's
+        gravity without its streamwise component, so that it is photographed packed and at
+        rest rather than as the dilated flowing layer [s]; 0 skips it.
     """
 
     slice_length: float = 0.03
     youngs_modulus: float = 3e6
     restitution: float = 0.5
-    fill: float = 0.5
+    fill: float = 0.8
     solid_fraction: float = 0.58
     threads: int = 1
     dt_fraction: float = 0.5
@@ -103,6 +112,7 @@ class PeriodicConfig:
     settle_time: float = 0.25
     sample_interval: float = 2e-3
     max_leg_time: float = 60.0
+    rest_time: float = 0.05
 
     def __post_init__(self):
         for name in ("slice_length", "youngs_modulus", "settle_time", "sample_interval",
@@ -114,6 +124,8 @@ class PeriodicConfig:
         _check("fill", self.fill, 0 < self.fill < 1, "in (0, 1)")
         _check("solid_fraction", self.solid_fraction, 0 < self.solid_fraction < 0.75,
                "in (0, 0.75)")
+        _check("rest_time", self.rest_time, isinstance(self.rest_time, (int, float))
+               and math.isfinite(self.rest_time) and self.rest_time >= 0, "a number >= 0 s")
         _check("dt_fraction", self.dt_fraction, 0 < self.dt_fraction <= 1, "in (0, 1]")
         _check("threads", self.threads, isinstance(self.threads, int) and self.threads >= 1,
                "an integer >= 1")
@@ -278,12 +290,12 @@ class LegResult:
 
     Attributes
     ----------
-    positions : ndarray (N, 3) [m] (x wrapped into the slice)
-    duration : float, the leg's simulated time [s]
+    positions : ndarray (N, 3) [m] (x wrapped into the slice), at rest after the leg
+    duration : float, the leg's simulated flow time (without the rest) [s]
     mean_speed : float, U_bar [m/s]
     travelled : float, distance the bed's centre of mass moved downhill [m]
     capped : bool, the leg hit ``max_leg_time`` before the bed travelled L
-    steps : int, engine steps
+    steps : int, engine steps (flow and rest)
     """
 
     positions: np.ndarray
@@ -318,9 +330,14 @@ def run_leg(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) ->
     if travelled <= 0:
         raise SimulationError(f"periodic leg: the bed did not move downhill in {sim.time:.3g} s "
                               f"(g = {gravity.tolist()})")
-    return LegResult(positions=sim.positions, duration=sim.time,
+    positions, steps = sim.positions, sim.step
+    if config.rest_time > 0:
+        rest = piece.simulation(positions, (0.0, gravity[1], gravity[2]))
+        rest.run(int(math.ceil(config.rest_time / dt)))
+        positions, steps = rest.positions, steps + rest.step
+    return LegResult(positions=positions, duration=sim.time,
                      mean_speed=travelled / sim.time, travelled=travelled, capped=capped,
-                     steps=sim.step)
+                     steps=steps)
 
 
 def legs(trial: str, rocks: int, protocol=None) -> list[dict]:

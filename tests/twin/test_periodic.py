@@ -17,8 +17,8 @@ from twin.protocol import STANDARD_GRAVITY, Protocol
 from twin.render import Camera
 
 # A tiny slice: 2/3 mm beads, 1.2 cm tube, 1 cm slice (3 cells of 3.3 mm), 3 cm "tube".
-TINY = PeriodicConfig(slice_length=0.01, settle_time=0.05, sample_interval=2e-3,
-                      max_leg_time=2.0)
+TINY = PeriodicConfig(slice_length=0.01, fill=0.5, settle_time=0.05, sample_interval=2e-3,
+                      max_leg_time=2.0, rest_time=0.02)
 SIDE, LENGTH = 0.012, 0.03
 
 

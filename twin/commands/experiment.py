@@ -41,9 +41,9 @@ def add_parser(subparsers):
                         help="DEM rungs: coefficient of restitution (0.5)")
     parser.add_argument("--slice-cm", type=float, default=3.0,
                         help="periodic rung: length of the periodic slice [cm] (3)")
-    parser.add_argument("--fill", type=float, default=0.5,
-                        help="tube rung: fraction of the packing sites filled; periodic rung: "
-                        "settled bed depth over the tube side (0.5)")
+    parser.add_argument("--fill", type=float, default=None,
+                        help="tube rung: fraction of the packing sites filled (0.5); periodic "
+                        "rung: settled bed depth over the tube side (0.8)")
     parser.add_argument("--threads", type=int, default=None,
                         help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
@@ -83,14 +83,16 @@ def run(args) -> int:
         if args.fidelity == "tube":
             youngs_mpa = 30.0 if args.youngs_mpa is None else args.youngs_mpa
             config = TubeConfig(youngs_modulus=youngs_mpa * 1e6,
-                                restitution=args.restitution, fill=args.fill,
+                                restitution=args.restitution,
+                                fill=0.5 if args.fill is None else args.fill,
                                 threads=args.threads or 2)
             verdict = tube_experiment(spec, args.out, tube_config=config, camera=camera,
                                       progress=progress)
         elif args.fidelity == "periodic":
             youngs_mpa = 3.0 if args.youngs_mpa is None else args.youngs_mpa
             config = PeriodicConfig(youngs_modulus=youngs_mpa * 1e6,
-                                    restitution=args.restitution, fill=args.fill,
+                                    restitution=args.restitution,
+                                    fill=0.8 if args.fill is None else args.fill,
                                     slice_length=args.slice_cm * CM,
                                     threads=args.threads or 1)
             verdict = periodic_experiment(spec, args.out, config=config, camera=camera,
