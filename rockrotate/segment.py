@@ -54,6 +54,7 @@ EPS = 1e-3                 # linear-light offset before the log [-] (~3/255 in s
 N_COMPONENTS = 6           # mixture components [-]
 CHROMA_DISTINCT = 3.0      # chromaticity distance of two different hues [Mahalanobis]
 SHADOW_GAP = (1.0, 3.2)    # log-brightness gap of a colour's own shadow below it [-]
+MIN_COLOUR_WEIGHT = 0.04   # least share of the tube's pixels of a bead colour [-]
 FALLBACK_WEIGHT = 0.15     # least weight of a chromatically broad bead colour [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
@@ -567,8 +568,11 @@ def _label_components(means, covs, weights, colors, x=None):
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
-    for limit in (max(0.3, 3.0 * spread.min()), np.inf):
-        clusters = _colour_clusters(means, covs, np.flatnonzero(spread <= limit))
+    tight = spread <= max(0.3, 3.0 * spread.min())
+    for fallback in (False, True):
+        clusters = _colour_clusters(means, covs, np.flatnonzero(tight))
+        if fallback:   # broad components as they are: chained, they would join every hue
+            clusters += [[int(k)] for k in np.flatnonzero(~tight)]
         mass = [float(weights[c].sum()) for c in clusters]
         order = [clusters[i] for i in np.argsort(mass)[::-1]]
         k1 = max(order[0], key=lambda k: weights[k])
@@ -577,11 +581,16 @@ def _label_components(means, covs, weights, colors, x=None):
         for cluster in order[1:]:
             k = max(cluster, key=lambda j: weights[j])
             mass_2 = float(weights[cluster].sum())
-            if limit == np.inf and not (weights[k] >= FALLBACK_WEIGHT
+            if mass_2 < MIN_COLOUR_WEIGHT:
+                continue   # too few pixels for a bead colour (a void, a shadow speck)
+            if fallback and not (weights[k] >= FALLBACK_WEIGHT
                                         and means[k][2] >= means[k1][2] - SHADOW_GAP[0]):
                 continue   # a broad second colour must be substantial and not a shadow
             same_hue = _chroma_distance(means[k], covs[k], means[k1], covs[k1]) < CHROMA_DISTINCT
-            if not same_hue or abs(means[k][2] - means[k1][2]) >= SHADOW_GAP[0]:
+            gap = means[k1][2] - means[k][2]
+            if same_hue and mass_2 < SHADOW_WEIGHT * mass_1:
+                continue   # the first colour's own shadow or highlight, not a second colour
+            if not same_hue or abs(gap) >= SHADOW_GAP[0]:
                 k2 = k
                 break
         if k2 is not None:
@@ -593,9 +602,6 @@ def _label_components(means, covs, weights, colors, x=None):
     (m1, c1), (m2, c2) = core_stats
     distinct = _chroma_distance(m1, c1, m2, c2) >= CHROMA_DISTINCT
     gap = m1[2] - m2[2]
-    if (not distinct and SHADOW_GAP[0] <= gap <= SHADOW_GAP[1]
-            and mass_2 < SHADOW_WEIGHT * mass_1):
-        return _single_colour(means, covs, weights, [k1], colors)
     classes = np.zeros(means.shape[0], dtype=np.int64)
     classes[cores[0]] = 1
     classes[cores[1]] = 2
