@@ -71,12 +71,11 @@ from .timestep import check_time_step, effective_modulus, effective_shear_modulu
 
 __all__ = ["Simulation", "Gravity"]
 
-# Numba's default TBB pool takes ~10 s to shut down at interpreter exit on a loaded 2-core
-# machine; the simple workqueue layer does not (and the engine never nests parallel
-# regions or calls kernels from several Python threads). An explicit
-# NUMBA_THREADING_LAYER wins. (Better placed in twin/kernels/_jit.py: asked of the lead.)
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+# Threading layer: Numba's default (TBB when installed) is kept on purpose. It is thread- and
+# fork-safe, which dask workers (threads) and ProcessPoolExecutor (fork) need; the
+# "workqueue" layer aborts the process on concurrent launches. Its one cost: the TBB pool
+# can take seconds to shut down at interpreter exit on a loaded machine. Set
+# NUMBA_THREADING_LAYER=workqueue for single-run scripts if that matters.
 
 _AXES = "xyz"
 
