@@ -4,7 +4,6 @@ import json
 import numpy as np
 import pytest
 
-from rockrotate.errors import RockrotateError
 from rockrotate.grid import cell_counts
 from rockrotate.io.write import write_image
 from rockrotate.measure import measure_image
