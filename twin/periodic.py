@@ -226,6 +226,21 @@ def relax_overlaps(positions, radii, lo, hi, *, periodic_length, iterations: int
                           f"after {iterations} iterations; lower fill or solid_fraction")
 
 
+def slice_materials(config: PeriodicConfig, side: float):
+    """(bead Material, slice Tube): the config's restitution and E for beads and walls, the
+    Tube's wall frictions (screen cloth 0.6, side walls 0.3), x periodic; side [m]."""
+    from dataclasses import replace
+
+    from .config import Material, Tube
+
+    bead = Material(restitution=config.restitution, youngs_modulus=config.youngs_modulus)
+    walls = Tube(length=config.slice_length, side=side)
+    same = dict(restitution=config.restitution, youngs_modulus=config.youngs_modulus)
+    tube = Tube(length=config.slice_length, side=side, periodic=(True, False, False),
+                screen=replace(walls.screen, **same), side_wall=replace(walls.side_wall, **same))
+    return bead, tube
+
+
 def build_slice(*, small_diameter: float, large_diameter: float, side: float, length: float,
                 concentration: float = 0.5, config: PeriodicConfig = PeriodicConfig(),
                 seed: int = 1) -> PeriodicSlice:
@@ -233,23 +248,15 @@ def build_slice(*, small_diameter: float, large_diameter: float, side: float, le
 
     Species 0 = small beads (colour A), 1 = large (colour B); seeded.
     """
-    from dataclasses import replace
-
-    from .config import Integration, Material, Tube
+    from .config import Integration
+    from .protocol import STANDARD_GRAVITY
     from .timestep import time_step_limit
 
     _check("small_diameter", small_diameter, 0 < small_diameter < large_diameter,
            f"in (0, large_diameter = {large_diameter})")
     _check("side", side, side > 2 * large_diameter, f"> 2 large diameters ({2 * large_diameter})")
     _check("length", length, length > 0, "> 0 m")
-    bead = Material(restitution=config.restitution, youngs_modulus=config.youngs_modulus)
-    tube = Tube(length=config.slice_length, side=side, periodic=(True, False, False),
-                screen=replace(Tube(length=1.0, side=1.0).screen,
-                               restitution=config.restitution,
-                               youngs_modulus=config.youngs_modulus),
-                side_wall=replace(Tube(length=1.0, side=1.0).side_wall,
-                                  restitution=config.restitution,
-                                  youngs_modulus=config.youngs_modulus))
+    bead, tube = slice_materials(config, side)
     volume = config.solid_fraction * config.slice_length * side * config.fill * side
     n_small, n_large = bead_counts(small_diameter=small_diameter, large_diameter=large_diameter,
                                    concentration=concentration, volume=volume)
@@ -276,8 +283,6 @@ def build_slice(*, small_diameter: float, large_diameter: float, side: float, le
     piece = PeriodicSlice(positions=positions, radii=radii, species=species,
                           materials=materials, tube=tube, integration=integration,
                           length=float(length))
-    from .protocol import STANDARD_GRAVITY
-
     sim = piece.simulation(positions, (0.0, 0.0, -STANDARD_GRAVITY))
     sim.run(int(math.ceil(config.settle_time / dt)))
     piece.positions = sim.positions
@@ -440,8 +445,11 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     camera = camera or Camera(jpeg_quality=92, noise_sigma=2.0, seed=spec.seed)
     out = Path(out)
     side, length = spec.height_cm * CM, spec.length_cm * CM
-    parameters = {"periodic_rung": asdict(config), "protocol": protocol_parameters(spec.rocks),
-                  "camera": camera.to_dict()}
+    bead, tube = slice_materials(config, side)
+    parameters = {"periodic_rung": asdict(config), "material": asdict(bead),
+                  "tube": {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in asdict(tube).items()},
+                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
     toml = twin_toml(spec, parameters)
     marker = out / "twin.toml"
     if marker.exists() and marker.read_text(encoding="utf-8") != toml:

@@ -177,7 +177,8 @@ def test_experiment_folder_truth_verdict_and_resume(tmp_path):
     assert len(merged) == 2 * SPEC.rocks
     assert json.loads((out / "verdict.json").read_text())["verdict"] == verdict["verdict"]
     toml = (out / "twin.toml").read_text()
-    assert "[periodic_rung]" in toml and "youngs_modulus = 3000000.0" in toml
+    assert "[periodic_rung]" in toml and "[material]" in toml and "[tube.screen]" in toml
+    assert "youngs_modulus = 3000000.0" in toml
     # resume: lose the last leg of each trial and the finish marker; the rerun redoes them
     before = truth.copy()
     for trial in ("rock_rotate", "control"):
