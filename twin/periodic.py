@@ -7,9 +7,11 @@ transparent side walls ``y = +-side/2`` and the two screen-cloth walls ``z = +-s
 :class:`twin.config.Tube` (the screen cloth is rough through its higher friction, 0.6 against
 0.3 for the side walls; no frozen beads, so the slice stays mirror-symmetric, see the turn
 below). The beads are the bidisperse mixture at the spec's volume concentration (1:1 by default):
-the counts fill ``fill`` of the tube height at ``solid_fraction``, placed by seeded random
-sequential addition in the whole cross-section and settled in the level tube (g = -z) for
-``settle_time``. Material: :class:`twin.config.Material` with an explicit restitution and an
+the counts fill ``fill`` of the tube height at ``solid_fraction``. They are placed by seeded
+random sequential addition at 0.85 of their radii in a loose bed 1.3 times that deep, pushed
+apart to full size, and settled in the level tube (g = -z) for ``settle_time``: the bed drops by
+a few mm only, so it starts mixed (a bed rained in from a dilute gas starts sieved, small beads
+at the bottom). Material: :class:`twin.config.Material` with an explicit restitution and an
 explicitly softened Young's modulus (default 3 MPa, ten times softer than Table II's 30 MPa: the
 time step grows as E^-1/2, about 3x; what softening costs is for the benchmarks to measure).
 
@@ -32,8 +34,9 @@ streamwise (downhill) velocity of the flowing bed during the leg, mass-weighted 
 its centre of mass, i.e. the depth-averaged velocity of the paper's t_f = L/U), sampled every
 ``sample_interval`` and integrated (trapezoid rule) into the distance the bed has travelled
 since the leg started. The leg ends at the first sample at which that distance reaches ``L``;
-then ``U_bar = distance / time`` and ``t_f = L / U_bar`` equal the leg's duration to within one
-sample. A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and the leg
+then ``U_bar = distance / time`` and ``t_f = L / U_bar`` is the leg's duration less the last
+sample's overshoot. The bed accelerates from rest, so U_bar includes the start-up of the flow
+(the slice at 30 degrees need not reach a steady flow within a leg). A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and the leg
 is flagged ``capped``.
 
 Photographs
@@ -41,8 +44,9 @@ Photographs
 After each leg the camera-facing wall (the protocol's ``facing_wall``) is photographed with
 :func:`twin.render.render`: the periodic slice repeated along ``x`` to the tube length ``L`` (what
 the periodic model says the tube looks like), so that photographs, label images and the grid of
-cells are those of the other rungs and of ``rockrotate analyze``. Rows are keyed (trial, side,
-step) as rockrotate numbers them.
+cells are those of the other rungs and of ``rockrotate analyze``. The copies are identical, so the
+cells along the tube are not independent samples: the slice's length sets the noise of I_s.
+Rows are keyed (trial, side, step) as rockrotate numbers them.
 """
 from __future__ import annotations
 
@@ -442,6 +446,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     from .render import Camera, render
     from .units import CM, MM
 
+    _check("spec.fidelity", spec.fidelity, spec.fidelity == "periodic", '"periodic"')
     camera = camera or Camera(jpeg_quality=92, noise_sigma=2.0, seed=spec.seed)
     out = Path(out)
     side, length = spec.height_cm * CM, spec.length_cm * CM

@@ -191,6 +191,8 @@ def test_experiment_folder_truth_verdict_and_resume(tmp_path):
     pd.testing.assert_frame_equal(pd.read_csv(out / "truth.csv"), before)
     with pytest.raises(SimulationError, match="holds a different experiment"):
         periodic_experiment(replace(SPEC, seed=4), out, config=TINY, camera=CAMERA)
+    with pytest.raises(SimulationError, match='spec.fidelity must be "periodic"'):
+        periodic_experiment(replace(SPEC, fidelity="tube"), out, config=TINY)
 
 
 def test_cli_experiment_and_sweep_at_the_periodic_rung(tmp_path, capsys):
