@@ -7,6 +7,14 @@ uniform away from the base and the free surface. The twin does the same with Her
 3 mm beads (Table II stiffness and density, Silbert's friction and restitution): a periodic
 10 d x 5 d cell tilted to 24 degrees, a rough base of frozen beads on a wall, ~20 d of flowing
 beads. The exponent fitted to the time-averaged bulk profile must be 1.5 +- 0.15 (issue 4).
+
+Measured (2026-12-13, 1 thread, fixed seeds, so bitwise reproducible): p = 1.526, phi in the bulk
+0.566-0.573, mean speed 0.594 then 0.618 m/s over the two halves of the window. Caveat: the
+exponent is determined only to about +-0.1 by this 40 tau window. The two halves alone give 1.43
+and 1.64, and the same set-up on a 10 d x 10 d cell gives p = 1.362 (speeds 0.567 / 0.578 m/s,
+inside the band but near its edge). The flow still creeps (~0.1 % per tau) after 150 tau, so
+an engine change that moves the chaotic trajectory can move p by ~0.1. A longer window or a
+wider cell (2-4x the cost) would tighten it.
 """
 import math
 
