@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import RockrotateError
+from .errors import check as _check
 from .units import CM, MM
 
 if sys.version_info >= (3, 11):
@@ -20,11 +21,6 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 #: Keys an ``experiment.toml`` may hold (all optional), with their unit suffixes.
 EXPERIMENT_KEYS = ("small_mm", "large_mm", "length_cm", "height_cm", "concentration", "name")
-
-
-def _check(name: str, value: Any, ok: bool, expected: str) -> None:
-    if not ok:
-        raise RockrotateError(f"{name} must be {expected}, got {value!r}")
 
 
 def _positive_or_none(name: str, value: float | None) -> None:

@@ -13,15 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .errors import SimulationError
+from .errors import check as _check
 
 __all__ = ["Material", "Integration", "Wall", "Box", "Tube"]
-
-
-def _check(name: str, value, ok: bool, expected: str) -> None:
-    """Raise a one-line SimulationError unless ``ok`` (NaN fails every comparison)."""
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 def _finite(value) -> bool:

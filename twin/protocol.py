@@ -43,18 +43,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SimulationError
+from .errors import check as _check
 from .units import DEG
 
 STANDARD_GRAVITY = 9.80665  # [m s^-2]
 TRIALS = ("rock_rotate", "control")
 SIDES = ("left", "right")
 FACING_WALL_UNTURNED = -1  # sign of the side wall (y = sign * side/2) facing the camera, unturned
-
-
-def _check(name, value, ok, expected):
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 def gravity_vector(tilt, turn, magnitude=STANDARD_GRAVITY):

@@ -27,12 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import SimulationError
+from .errors import check as _check
 from .kernels.raster import finish, rasterise
-
-
-def _check(name, value, ok, expected):
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 def _rgb(name, value):

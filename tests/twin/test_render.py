@@ -288,17 +288,16 @@ def test_closed_loop_measured_is_matches_label_truth(tilted):
     # finding and colours) against the label truth: three scenes, 5 px/mm,
     # noise 4, blur 0.8 px, JPEG 90, fall-off 20 %, level and rocked 30 degrees in the image.
     # Measured: |error| <= 0.0035 over 3 scenes x 4 noise seeds x both (spec: 0.02).
-    measure = pytest.importorskip("rockrotate.measure")
+    import rockrotate.measure as measure
     errors = [_closed_loop_error(measure, make_scene(seed, contrast=0.1 * (seed + 1)),
                                  noise_seed=seed, tilted=tilted)
               for seed in range(3)]
     assert np.max(np.abs(errors)) <= 0.02, errors
 
 
-@pytest.mark.xfail(strict=False, reason="measure_image raises 'cannot convert float NaN to "
-                   "integer' on this scene (reported to the pipeline's owner)")
-def test_closed_loop_scene_that_breaks_measure_image():
-    measure = pytest.importorskip("rockrotate.measure")
+def test_closed_loop_low_contrast_scene():
+    # This scene once made measure_image raise on a NaN; kept as a regression case.
+    import rockrotate.measure as measure
     error = _closed_loop_error(measure, make_scene(4, contrast=0.2), noise_seed=0,
                                tilted=False)
     assert abs(error) <= 0.02
