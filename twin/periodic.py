@@ -105,7 +105,7 @@ class PeriodicConfig:
         rest rather than as the dilated flowing layer [s]; 0 skips it.
     """
 
-    slice_length: float = 0.03
+    slice_length: float = 0.06
     youngs_modulus: float = 3e6
     restitution: float = 0.5
     fill: float = 0.8

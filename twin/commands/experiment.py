@@ -39,8 +39,8 @@ def add_parser(subparsers):
                         "periodic: 3, softened)")
     parser.add_argument("--restitution", type=float, default=0.5,
                         help="DEM rungs: coefficient of restitution (0.5)")
-    parser.add_argument("--slice-cm", type=float, default=3.0,
-                        help="periodic rung: length of the periodic slice [cm] (3)")
+    parser.add_argument("--slice-cm", type=float, default=6.0,
+                        help="periodic rung: length of the periodic slice [cm] (6)")
     parser.add_argument("--fill", type=float, default=None,
                         help="tube rung: fraction of the packing sites filled (0.5); periodic "
                         "rung: settled bed depth over the tube side (0.8)")

@@ -33,8 +33,8 @@ def add_parser(subparsers):
     parser.add_argument("--youngs-mpa", type=float, default=None,
                         help="DEM rungs: bead Young's modulus [MPa] (tube: 30, Table II; "
                         "periodic: 3, softened)")
-    parser.add_argument("--slice-cm", type=float, default=3.0,
-                        help="periodic rung: length of the periodic slice [cm] (3)")
+    parser.add_argument("--slice-cm", type=float, default=6.0,
+                        help="periodic rung: length of the periodic slice [cm] (6)")
     parser.add_argument("--threads", type=int, default=None,
                         help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
