@@ -34,6 +34,22 @@ def _label_at(rgb, row, col, tabs, lut, off1, off2, off3, shift, w_scale, sat):
     return lut[i1, i2, i3]
 
 
+@njit(nogil=True, cache=True, error_model="numpy", inline="never")
+def _context_label(rgb, row, col, r, g, b, tabs, lut, off1, off2, off3, shift, w_scale, sat,
+                   ctx_label, ctx_w, ctx_d):
+    """Dark-bead highlight rule: ``ctx_label`` when the pixel is brighter than ``ctx_w`` and
+    at least three of the four pixels ``ctx_d`` away are ``ctx_label``, else 0."""
+    wv = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
+    if wv < ctx_w:
+        return 0
+    hits = 0
+    for dr, dc in ((0, -ctx_d), (0, ctx_d), (-ctx_d, 0), (ctx_d, 0)):
+        if _label_at(rgb, row + dr, col + dc, tabs, lut, off1, off2, off3, shift, w_scale,
+                     sat) == ctx_label:
+            hits += 1
+    return ctx_label if hits >= 3 else 0
+
+
 @njit(**JIT_PARALLEL)
 def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
                   row_counts, labels, write_labels, brightness, context):
@@ -88,11 +104,6 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
     w_scale = frame[6]
     off1, off2, off3 = offsets[0], offsets[1], offsets[2]
-    # an untilted tube on whole pixels maps tube (i, j) to image (y0 + i, x0 + j) exactly
-    level = (ax == 1.0 and ay == 0.0 and cx == 0.0 and cy == 1.0
-             and ox == math.floor(ox) and oy == math.floor(oy))
-    x0 = int(ox)
-    y0 = int(oy)
     inv_cols = 1.0 / n_cols
     ctx_label = int(context[0])
     ctx_w = context[1]
@@ -106,16 +117,16 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
         c3 = poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))
         bx = ox + (i + 0.5) * cx + 0.5 * ax
         by = oy + (i + 0.5) * cy + 0.5 * ay
+        counts = row_counts[i]
         miss = 0
         for j in range(n_cols):
-            if level:
-                row = y0 + i
-                col = x0 + j
-            else:
-                row = int(math.floor(by + j * ay))
-                col = int(math.floor(bx + j * ax))
+            # floor() of a non-negative coordinate is its truncation; negative is outside
+            yf = by + j * ay
+            xf = bx + j * ax
             label = 0
-            if 0 <= row < h and 0 <= col < w:
+            if yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w:
+                row = int(yf)
+                col = int(xf)
                 r = rgb[row, col, 0]
                 g = rgb[row, col, 1]
                 b = rgb[row, col, 2]
@@ -129,21 +140,15 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
                                      - shift * w_scale), 0), nw - 1)
                     label = lut[i1, i2, i3]
                     if label == 0 and ctx_label > 0:
-                        wv = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
-                        if wv >= ctx_w:
-                            hits = 0
-                            for dr, dc in ((0, -ctx_d), (0, ctx_d), (-ctx_d, 0), (ctx_d, 0)):
-                                if _label_at(rgb, row + dr, col + dc, tabs, lut, off1, off2,
-                                             off3, shift, w_scale, sat) == ctx_label:
-                                    hits += 1
-                            if hits >= 3:
-                                label = ctx_label
+                        label = _context_label(rgb, row, col, r, g, b, tabs, lut, off1, off2,
+                                               off3, shift, w_scale, sat, ctx_label, ctx_w,
+                                               ctx_d)
                 if write_labels:
                     brightness[i, j] = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
             else:
                 miss += 1
             if label > 0:
-                row_counts[i, col_cell[j], label - 1] += 1
+                counts[col_cell[j], label - 1] += 1
             if write_labels:
                 labels[i, j] = label
         outside += miss
@@ -334,24 +339,37 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
         for i in range(n):
             top = -1e300
             for k in range(k_count):
-                for a in range(d):
-                    diff[a] = x[i, a] - means[k, a]
-                m = 0.0
-                for a in range(d):
-                    acc = 0.0
-                    for b in range(d):
-                        acc += precisions[k, a, b] * diff[b]
-                    m += diff[a] * acc
+                if d == 3:   # the colour features: the quadratic form written out
+                    d0 = x[i, 0] - means[k, 0]
+                    d1 = x[i, 1] - means[k, 1]
+                    d2 = x[i, 2] - means[k, 2]
+                    pr = precisions[k]
+                    m = (d0 * (pr[0, 0] * d0 + pr[0, 1] * d1 + pr[0, 2] * d2)
+                         + d1 * (pr[1, 0] * d0 + pr[1, 1] * d1 + pr[1, 2] * d2)
+                         + d2 * (pr[2, 0] * d0 + pr[2, 1] * d1 + pr[2, 2] * d2))
+                else:
+                    for a in range(d):
+                        diff[a] = x[i, a] - means[k, a]
+                    m = 0.0
+                    for a in range(d):
+                        acc = 0.0
+                        for b in range(d):
+                            acc += precisions[k, a, b] * diff[b]
+                        m += diff[a] * acc
                 s = log_norms[k] - 0.5 * m
                 log_r[i, k] = s
                 if s > top:
                     top = s
+            # one exp per component: r_k = exp(s_k - top) / sum_k exp(s_k - top)
             acc = 0.0
             for k in range(k_count):
-                acc += math.exp(log_r[i, k] - top)
+                e = math.exp(log_r[i, k] - top)
+                log_r[i, k] = e
+                acc += e
             ll = top + math.log(acc)
+            weight = counts[i] / acc
             for k in range(k_count):
-                log_r[i, k] = math.exp(log_r[i, k] - ll) * counts[i]
+                log_r[i, k] *= weight
             total += ll * counts[i]
         # M step from sums accumulated in one pass over the points
         count_total = 0.0
