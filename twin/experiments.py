@@ -579,9 +579,9 @@ def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
 
     With ``photographs`` it also renders, for every photograph, a wall layer whose bead
     species follow the model's depth profile (:func:`render_profile`) into the DESIGN layout,
-    so that ``rockrotate analyze EXP`` can read the folder; truth.csv then also holds the
-    label images' I_s and fraction of A (``label_intensity_of_segregation``,
-    ``label_fraction_a``). Photographs already written (with their label image) are kept, so a
+    so that ``rockrotate analyze EXP`` can read the folder; truth.csv's
+    ``intensity_of_segregation`` and ``fraction_a`` are then those of the photographs' exact
+    label images, and the model's own series is ``model_intensity_of_segregation``. Photographs already written (with their label image) are kept, so a
     killed run resumes where it stopped. ``twin.toml`` is written last: its presence with the
     same content marks the folder finished. A folder holding a different experiment is an
     error.
@@ -641,8 +641,11 @@ def _photographs(result: ContinuumExperiment, out: Path, camera, progress) -> pd
         label_fa.append(truth["fraction_a"])
         if progress is not None:
             progress(1)
-    return result.table.assign(label_intensity_of_segregation=label_is,
-                               label_fraction_a=label_fa)
+    # truth.csv keeps the issue's meaning: intensity_of_segregation (and fraction_a) of the
+    # photographs' exact label images; the model's own series is kept beside them.
+    table = result.table.rename(columns={"intensity_of_segregation":
+                                         "model_intensity_of_segregation"})
+    return table.assign(intensity_of_segregation=label_is, fraction_a=label_fa)
 
 
 def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: int, trial: str):

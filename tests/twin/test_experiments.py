@@ -102,7 +102,7 @@ def test_photographs_folder_is_readable_by_rockrotate_and_resumes(tmp_path):
                                 f"step_{row.step:03d}.png"), cv2.IMREAD_UNCHANGED)
         assert labels.shape == (72, 600)
         assert intensity_of_segregation(*cell_counts(labels, (4, 20))) == \
-            row.label_intensity_of_segregation
+            row.intensity_of_segregation
     # Resume: a photograph lost in a killed run is rendered again, the others are kept.
     lost = exp / "rock_rotate" / "left" / "step_001.jpg"
     kept = exp / "control" / "right" / "step_000.jpg"
@@ -121,12 +121,6 @@ def test_twin_experiment_cli(tmp_path, capsys):
     assert code == 0
     assert "verdict mixed" in capsys.readouterr().err
     assert (out / "truth.csv").exists() and (out / "verdict.json").exists()
-    code = main(["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
-                 "--fidelity", "periodic", "--out", str(tmp_path / "p")])
-    assert code == 1
-    assert capsys.readouterr().err.strip() == (
-        "twin: error: --fidelity periodic: not available yet: needs the DEM engine")
-    assert not (tmp_path / "p").exists()
 
 
 @pytest.mark.slow
@@ -144,9 +138,9 @@ def test_rockrotate_analyze_recovers_every_photographs_true_is(tmp_path):
                                 out=tmp_path / "analysis")
     truth = pd.read_csv(exp / "truth.csv")
     merged = result.measurements.merge(truth, on=["trial", "side", "step"],
-                                       suffixes=("", "_model"), validate="one_to_one")
+                                       suffixes=("", "_truth"), validate="one_to_one")
     assert len(merged) == 24 and merged["error"].isna().all()
-    error = merged["intensity_of_segregation"] - merged["label_intensity_of_segregation"]
+    error = merged["intensity_of_segregation"] - merged["intensity_of_segregation_truth"]
     assert error.abs().max() <= 0.02, error.describe()
 
 

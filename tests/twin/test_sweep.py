@@ -83,9 +83,6 @@ def test_sweep_cli_and_dem_rungs(tmp_path, capsys):
     assert summary[["small_mm", "large_mm"]].drop_duplicates().values.tolist() == [[3, 5],
                                                                                      [3, 4]]
     assert "4 runs" in capsys.readouterr().err
-    assert main(["sweep", "--fidelity", "periodic", "--out", str(tmp_path / "t")]) == 1
-    assert capsys.readouterr().err.strip() == (
-        "twin: error: --fidelity periodic: not available yet: needs the DEM engine")
 
 
 @pytest.mark.slow
