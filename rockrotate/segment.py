@@ -404,6 +404,21 @@ def _binned(x):
     return sums / counts[:, None], counts.astype(np.float64)
 
 
+def _weighted_lstsq(design, target, weight):
+    """Least squares of ``design @ coef = target`` with weights, by the normal equations.
+
+    The design holds a few low-order polynomial terms of coordinates in [-0.5, 0.5] (well
+    conditioned), so the (T, T) normal equations are accurate and far cheaper than an SVD of
+    the (N, T) system; a singular system falls back to the minimum-norm SVD solution.
+    """
+    weighted = design * weight[:, None]
+    try:
+        return np.linalg.solve(weighted.T @ design, weighted.T @ target)
+    except np.linalg.LinAlgError:
+        sw = np.sqrt(weight)[:, None]
+        return np.linalg.lstsq(design * sw, target * sw[:, 0], rcond=None)[0]
+
+
 def _fit_field(x, pq_design, log_r, means, covs, fixed_constant):
     """Robust weighted least squares for the log-illumination field.
 
@@ -419,8 +434,7 @@ def _fit_field(x, pq_design, log_r, means, covs, fixed_constant):
     robust = np.ones_like(weight)
     coef = np.zeros(design.shape[1])
     for _ in range(4):
-        sw = np.sqrt(weight * robust)[:, None]
-        coef, *_ = np.linalg.lstsq(design * sw, target * sw[:, 0], rcond=None)
+        coef = _weighted_lstsq(design, target, weight * robust)
         z = np.abs(target - design @ coef) * np.sqrt(weight)
         robust = np.where(z <= 1.5, 1.0, 1.5 / np.maximum(z, 1e-12))
     if fixed_constant:
