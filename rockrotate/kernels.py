@@ -17,6 +17,17 @@ JIT_PARALLEL = {**JIT, "parallel": True}
 
 
 @njit(**JIT)
+def _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale):
+    """LUT label of raw channel values (r, g, b) under illumination shift ``shift``."""
+    nu = lut.shape[0]
+    nw = lut.shape[2]
+    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
+    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0), nu - 1)
+    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3 - shift * w_scale), 0), nw - 1)
+    return lut[i1, i2, i3]
+
+
+@njit(**JIT)
 def _label_at(rgb, row, col, tabs, lut, off1, off2, off3, shift, w_scale, sat):
     """LUT label of image pixel (row, col) under illumination shift ``shift``; 0 outside."""
     if row < 0 or row >= rgb.shape[0] or col < 0 or col >= rgb.shape[1]:
@@ -26,12 +37,7 @@ def _label_at(rgb, row, col, tabs, lut, off1, off2, off3, shift, w_scale, sat):
     b = rgb[row, col, 2]
     if r >= sat or g >= sat or b >= sat:
         return 0
-    nu = lut.shape[0]
-    nw = lut.shape[2]
-    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
-    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0), nu - 1)
-    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3 - shift * w_scale), 0), nw - 1)
-    return lut[i1, i2, i3]
+    return _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="never")
@@ -99,8 +105,6 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
     n_cols = col_cell.shape[0]
     h = rgb.shape[0]
     w = rgb.shape[1]
-    nu = lut.shape[0]
-    nw = lut.shape[2]
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
     w_scale = frame[6]
     off1, off2, off3 = offsets[0], offsets[1], offsets[2]
@@ -119,38 +123,69 @@ def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
         by = oy + (i + 0.5) * cy + 0.5 * ay
         counts = row_counts[i]
         miss = 0
-        for j in range(n_cols):
-            # floor() of a non-negative coordinate is its truncation; negative is outside
-            yf = by + j * ay
-            xf = bx + j * ax
-            label = 0
-            if yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w:
-                row = int(yf)
-                col = int(xf)
+        y_last = by + (n_cols - 1) * ay
+        x_last = bx + (n_cols - 1) * ax
+        # the coordinates are monotonic in j: when both ends of the tube row fall on one image
+        # row and inside the image, every pixel does (no per-pixel row or bounds work)
+        if (not write_labels and by >= 0.0 and y_last >= 0.0 and bx >= 0.0 and x_last >= 0.0
+                and int(by) == int(y_last) and int(by) < h and int(bx) < w
+                and int(x_last) < w):
+            row = int(by)
+            n_a = 0
+            n_b = 0
+            cell = col_cell[0]
+            for j in range(n_cols):
+                if col_cell[j] != cell:
+                    counts[cell, 0] += n_a
+                    counts[cell, 1] += n_b
+                    n_a = 0
+                    n_b = 0
+                    cell = col_cell[j]
+                col = int(bx + j * ax)
                 r = rgb[row, col, 0]
                 g = rgb[row, col, 1]
                 b = rgb[row, col, 2]
-                p = (j + 0.5) * inv_cols - 0.5
-                shift = c0 + p * (c1 + p * (c2 + p * c3))
                 if r < sat and g < sat and b < sat:
-                    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
-                    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0),
-                             nu - 1)
-                    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3
-                                     - shift * w_scale), 0), nw - 1)
-                    label = lut[i1, i2, i3]
+                    p = (j + 0.5) * inv_cols - 0.5
+                    shift = c0 + p * (c1 + p * (c2 + p * c3))
+                    label = _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
                     if label == 0 and ctx_label > 0:
                         label = _context_label(rgb, row, col, r, g, b, tabs, lut, off1, off2,
                                                off3, shift, w_scale, sat, ctx_label, ctx_w,
                                                ctx_d)
+                    n_a += label == 1
+                    n_b += label == 2
+            counts[cell, 0] += n_a
+            counts[cell, 1] += n_b
+        else:
+            for j in range(n_cols):
+                # floor() of a non-negative coordinate is its truncation; negative is outside
+                yf = by + j * ay
+                xf = bx + j * ax
+                label = 0
+                if yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w:
+                    row = int(yf)
+                    col = int(xf)
+                    r = rgb[row, col, 0]
+                    g = rgb[row, col, 1]
+                    b = rgb[row, col, 2]
+                    p = (j + 0.5) * inv_cols - 0.5
+                    shift = c0 + p * (c1 + p * (c2 + p * c3))
+                    if r < sat and g < sat and b < sat:
+                        label = _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
+                        if label == 0 and ctx_label > 0:
+                            label = _context_label(rgb, row, col, r, g, b, tabs, lut, off1,
+                                                   off2, off3, shift, w_scale, sat, ctx_label,
+                                                   ctx_w, ctx_d)
+                    if write_labels:
+                        brightness[i, j] = ((tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0)
+                                            - shift)
+                else:
+                    miss += 1
+                if label > 0:
+                    counts[col_cell[j], label - 1] += 1
                 if write_labels:
-                    brightness[i, j] = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
-            else:
-                miss += 1
-            if label > 0:
-                counts[col_cell[j], label - 1] += 1
-            if write_labels:
-                labels[i, j] = label
+                    labels[i, j] = label
         outside += miss
     return outside
 

@@ -135,6 +135,29 @@ def test_classify_kernel_equals_its_python_version(painted, result):
     assert outs[0][1].any()
 
 
+def test_classify_row_fast_path_counts_like_the_general_path(painted, result):
+    # counting alone takes the one-image-row path for level rows inside the image; with the
+    # label image every pixel takes the general path: the counts must agree exactly, for a
+    # level, a nearly level and a partly outside tube
+    from rockrotate.measure import classify_tube_frame
+    from rockrotate.tube import TubeGeometry
+
+    coef = np.asarray(result.illumination)
+    height, width = painted.image.shape[:2]
+    for sub in (TubeGeometry(origin_xy=(150.0, 140.0), angle_deg=0.0, length_px=300,
+                             height_px=80),
+                TubeGeometry(origin_xy=(150.3, 140.7), angle_deg=0.05, length_px=300,
+                             height_px=80),
+                TubeGeometry(origin_xy=(width - 300.5, height - 120.2), angle_deg=0.0,
+                             length_px=400, height_px=160)):
+        fast = classify_tube_frame(painted.image, sub, result.model, coef, grid=(4, 6))
+        full = classify_tube_frame(painted.image, sub, result.model, coef, grid=(4, 6),
+                                   labels=True)
+        np.testing.assert_array_equal(fast[0], full[0])
+        np.testing.assert_array_equal(fast[1], full[1])
+        assert fast[0].sum() + fast[1].sum() > 0
+
+
 def test_sixteen_bit_input_measures_like_eight_bit(painted, result):
     # v * 257 maps 8-bit onto 16-bit full scale exactly: same picture, finer table
     deep = measure_image(painted.image.astype(np.uint16) * 257, grid=GRID)
