@@ -289,6 +289,7 @@ class Simulation:
         self._fbuf = np.zeros((c, n, 3))
         self._tbuf = np.zeros((c, n, 3))
         self._status = np.zeros((c, 3), np.int64)
+        self._drift_status = np.zeros((c, 3), np.int64)
         self._disp = np.zeros(c)
         self._xref = state.positions.copy()
         kk, ww = state.partner.shape[1], state.wall_shear.shape[1]
@@ -447,7 +448,7 @@ class Simulation:
             self._chunk_bounds, ystar, gstar, beta, mu, mur, self._wall_axis,
             self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
             integ.clip_attraction, integ.max_overlap_fraction, self._fbuf, self._tbuf,
-            self._disp, self._status)
+            self._disp, self._status, self._drift_status)
 
     def compile(self) -> "Simulation":
         """Compile (or load from cache) the step loop now, without stepping (for timings)."""

@@ -109,13 +109,22 @@ def kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_ma
 def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
                   forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
                   wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                  wall_mu_roll, clip, max_overlap_fraction, wall_shear, status):
+                  wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, fused):
+    # fused = (drift, xref, lo, hi, periodic, max_disp_sq, drift_status): one tuple, as a
+    # call with more than 30 arguments compiles to f(*args), which Numba cannot inline
+    drift, xref, lo, hi, periodic, max_disp_sq, drift_status = fused
     n = positions.shape[0]
     n_buf = fbuf.shape[0]
+    if drift:  # (a local running max here is mis-compiled inside prange: keep it in memory)
+        max_disp_sq[c] = 0.0
+    check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
+    lox, loy, loz = lo[0], lo[1], lo[2]
+    hix, hiy, hiz = hi[0], hi[1], hi[2]
     n_chunks = status.shape[0]
     half = 0.5 * dt
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     start, stop = _chunk(c, n_chunks, n)
+    status_c = status[c]  # one view per chunk, not one per bead (a view costs a refcount)
     for i in range(start, stop):
         fx = fy = fz = tx = ty = tz = 0.0
         for b in range(n_buf):
@@ -132,7 +141,7 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocitie
             wx, wy, wz, wtx, wty, wtz = bead_wall_forces(
                 i, positions, velocities, omegas, radii, mass, species, wall_axis,
                 wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status[c])
+                wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status_c)
             m = mass[i]
             fx += wx + m * gx
             fy += wy + m * gy
@@ -158,7 +167,42 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocitie
                 if not (math.isfinite(velocities[i, a]) and math.isfinite(omegas[i, a])):
                     status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
                     break
-
+        if drift and status[c, 0] == OK:  # the next step's first half kick and drift,
+            # the operations of _kick_drift_chunk in its order (bit for bit the same)
+            vx = velocities[i, 0] + half * fx * im
+            vy = velocities[i, 1] + half * fy * im
+            vz = velocities[i, 2] + half * fz * im
+            velocities[i, 0] = vx
+            velocities[i, 1] = vy
+            velocities[i, 2] = vz
+            omegas[i, 0] += half * tx * ii
+            omegas[i, 1] += half * ty * ii
+            omegas[i, 2] += half * tz * ii
+            x = positions[i, 0] + dt * vx
+            y = positions[i, 1] + dt * vy
+            z = positions[i, 2] + dt * vz
+            positions[i, 0] = x
+            positions[i, 1] = y
+            positions[i, 2] = z
+            dx = x - xref[i, 0]
+            dy = y - xref[i, 1]
+            dz = z - xref[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > max_disp_sq[c]:
+                max_disp_sq[c] = d2
+            if drift_status[c, 0] == OK:
+                if not math.isfinite(x):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 0
+                elif not math.isfinite(y):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 1
+                elif not math.isfinite(z):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 2
+                elif check_x and (x < lox or x > hix):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 0
+                elif check_y and (y < loy or y > hiy):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 1
+                elif check_z and (z < loz or z > hiz):
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 2
 
 
 @njit(**JIT_PARALLEL)
@@ -176,7 +220,8 @@ def finish_step(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, om
         _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
                       forces, torques, radii, mass, inv_mass, inv_inertia, species,
                       wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
+                      (False, positions, gravity, gravity, species, gravity, status))
 
 
 @njit(**JIT)
@@ -189,7 +234,42 @@ def finish_step_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocit
         _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
                       forces, torques, radii, mass, inv_mass, inv_inertia, species,
                       wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
+                      (False, positions, gravity, gravity, species, gravity, status))
+
+
+@njit(**JIT_PARALLEL)
+def finish_drift(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas, forces,
+                 torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                 wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                 wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo, hi,
+                 periodic, max_disp_sq, drift_status):
+    """:func:`finish_step` fused with the next step's :func:`kick_drift` (one pass over
+    the beads instead of two; the same operations in the same order, so bit for bit the
+    same). Finish guards go to status (that chunk then stops drifting), drift guards to
+    drift_status; max_disp_sq as in :func:`kick_drift`."""
+    for c in prange(status.shape[0]):
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
+                      (True, xref, lo, hi, periodic, max_disp_sq, drift_status))
+
+
+@njit(**JIT)
+def finish_drift_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                        forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                        wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
+                        wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
+                        wall_shear, status, xref, lo, hi, periodic, max_disp_sq,
+                        drift_status):
+    """:func:`finish_drift` without threads."""
+    for c in range(status.shape[0]):
+        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
+                      (True, xref, lo, hi, periodic, max_disp_sq, drift_status))
 
 
 @njit(**JIT)
@@ -235,73 +315,110 @@ def advance_serial(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions
                    nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu, mu_roll,
                    wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
                    wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf, disp,
-                   status):
+                   status, drift_status):
     """Up to n_steps velocity-Verlet steps in one call (no Python between steps).
 
     gravity_steps (n_steps, 3): g at the end of each step [m/s^2]. mid_step: the first
     step's drift is already done (resume after a list rebuild). Returns (steps_done, code):
     code 0 all done; NEED_REBUILD: a bead moved more than skin/2 — the drift of step
-    steps_done is done, its forces are pending; GUARD: status holds the trouble.
+    steps_done + 1 is done, its forces are pending; GUARD: status holds the trouble.
+    Every step but the last finishes with :func:`finish_drift` (second kick fused with
+    the next step's first kick and drift); drift_status (C, 3) is its scratch.
     """
     done = 0
+    drifted = mid_step
     for s in range(n_steps):
-        if not mid_step:
-            kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass,
-                              inv_inertia, xref, lo, hi, periodic, disp, status)
+        if not drifted:
+            kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
+                             xref, lo, hi, periodic, disp, status)
             if _tripped(status):
                 return done, GUARD
             if _worst(disp) > half_skin_sq:
                 return done, NEED_REBUILD
-        mid_step = False
-        pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species,
-                           nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear,
-                           box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
-                           max_overlap_fraction, fbuf, tbuf, status)
+        drifted = False
+        pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
+                          nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
+                          ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf,
+                          tbuf, status)
         if _tripped(status):
             return done, GUARD
-        finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds,
-                           positions, velocities, omegas,
-                           forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                           wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
-                           wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
-                           wall_shear, status)
+        if s == n_steps - 1:
+            finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities,
+                              omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                              wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
+                              wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
+                              wall_shear, status)
+            if _tripped(status):
+                return done, GUARD
+            done += 1
+            break
+        finish_drift_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                           forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                           wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
+                           wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo,
+                           hi, periodic, disp, drift_status)
         if _tripped(status):
             return done, GUARD
         done += 1
+        drifted = True
+        if _tripped(drift_status):
+            status[:, :] = drift_status
+            drift_status[:, :] = 0
+            return done, GUARD
+        if _worst(disp) > half_skin_sq:
+            return done, NEED_REBUILD
     return done, OK
 
 
 @njit(**JIT)
-def advance_threaded(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions,
-                     velocities, omegas, forces, torques, radii, mass, inv_mass, inv_inertia,
-                     species, partner, shear, wall_shear, xref, lo, hi, box_len, periodic,
-                     nbr_start, nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu,
-                     mu_roll, wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
-                     wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf,
-                     disp, status):
+def advance_threaded(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions, velocities,
+                     omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                     partner, shear, wall_shear, xref, lo, hi, box_len, periodic, nbr_start,
+                     nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu, mu_roll,
+                     wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
+                     wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf, disp,
+                     status, drift_status):
     """:func:`advance_serial` with the threaded kernels (the same loop, kept in step)."""
     done = 0
+    drifted = mid_step
     for s in range(n_steps):
-        if not mid_step:
-            kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass,
-                       inv_inertia, xref, lo, hi, periodic, disp, status)
+        if not drifted:
+            kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
+                      xref, lo, hi, periodic, disp, status)
             if _tripped(status):
                 return done, GUARD
             if _worst(disp) > half_skin_sq:
                 return done, NEED_REBUILD
-        mid_step = False
+        drifted = False
         pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
-                    nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic, ystar,
-                    gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf, tbuf,
-                    status)
+                   nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
+                   ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf,
+                   tbuf, status)
         if _tripped(status):
             return done, GUARD
-        finish_step(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds,
-                           positions, velocities, omegas, forces,
-                    torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+        if s == n_steps - 1:
+            finish_step(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities,
+                       omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                       wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
+                       wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
+                       wall_shear, status)
+            if _tripped(status):
+                return done, GUARD
+            done += 1
+            break
+        finish_drift(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+                    forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
                     wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                    wall_mu_roll, clip, max_overlap_fraction, wall_shear, status)
+                    wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo,
+                    hi, periodic, disp, drift_status)
         if _tripped(status):
             return done, GUARD
         done += 1
+        drifted = True
+        if _tripped(drift_status):
+            status[:, :] = drift_status
+            drift_status[:, :] = 0
+            return done, GUARD
+        if _worst(disp) > half_skin_sq:
+            return done, NEED_REBUILD
     return done, OK
