@@ -128,6 +128,8 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
     px, py, pz = periodic[0], periodic[1], periodic[2]
     k_max = partner.shape[1]
     for i in range(lo, hi):
+        if nbr_start[i] == nbr_start[i + 1]:
+            continue  # no candidates: adding +0.0 to the buffer row would change nothing
         xi, yi, zi = positions[i, 0], positions[i, 1], positions[i, 2]
         vix, viy, viz = velocities[i, 0], velocities[i, 1], velocities[i, 2]
         wix, wiy, wiz = omegas[i, 0], omegas[i, 1], omegas[i, 2]
