@@ -34,7 +34,7 @@ def test_default_output_overrides_and_a_bad_image(tmp_path, capsys):
     exp = tmp_path / "exp"
     paint(exp, "mixed", seed=21)
     (exp / "rock_rotate" / "right" / "IMG_005.jpg").write_bytes(b"\x00garbage")
-    code = main(["analyze", str(exp), "--quiet", "--workers", "2", "--length-cm", "500",
+    code = main(["analyze", str(exp), "--quiet", "--workers", "1", "--length-cm", "500",
                  "--grid", "4x10"])
     captured = capsys.readouterr()
     assert code == 3

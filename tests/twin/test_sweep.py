@@ -62,6 +62,7 @@ def test_table_one_sweep_summary_resume_and_physics(tmp_path):
         out / "runs" / "d3-5_L46_H1.8" / "verdict.json"]
 
 
+@pytest.mark.slow  # worker processes and a dask cluster start up slowly on 2 cores
 def test_workers_and_dask_give_the_same_summary(tmp_path):
     distributed = pytest.importorskip("distributed")
     specs = sweep_specs(pairs=[(2.0, 5.0)], lengths_cm=[46, 246])
