@@ -42,15 +42,11 @@ import pandas as pd
 from numba import njit, prange
 
 from .errors import SimulationError
+from .errors import check as _check
 from .kernels._jit import JIT, JIT_PARALLEL
 from .protocol import TRIALS, Protocol, photographs
 
 SAVAGE_DIFFUSION_FACTOR = 0.01  # D = k R_1^2 gamma_dot (paper Eq. 11, Savage 1993) [-]
-
-
-def _check(name, value, ok, expected):
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

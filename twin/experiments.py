@@ -25,6 +25,7 @@ import pandas as pd
 from numba import njit
 
 from .errors import SimulationError
+from .errors import check as _check
 from .kernels._jit import JIT
 
 # ---------------------------------------------------------------------------------------------
@@ -145,11 +146,6 @@ def random_packing(lo, hi, radii_choices, probabilities, *, attempts: int, rng,
     if _rsa(centres, radii, lo, hi, cell, grid, capacity, heads, accepted) < 0:
         raise SimulationError("random packing: a cell overflowed; this is a bug")
     return centres[accepted], radii[accepted], species[accepted].astype(np.int64)
-
-
-def _check(name, value, ok, expected):
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -573,6 +569,24 @@ def protocol_parameters(rocks: int) -> dict:
     return out
 
 
+def finished_verdict(out: Path, toml: str) -> dict | None:
+    """The verdict of an experiment already finished in ``out``, or None if it is not done.
+
+    ``out/twin.toml`` marks a folder's experiment: a different one there is an error (one
+    line, naming the folder); the same one with its verdict.json written is finished.
+    """
+    import json
+
+    marker = Path(out) / "twin.toml"
+    if not marker.exists():
+        return None
+    if marker.read_text(encoding="utf-8") != toml:
+        raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
+                              "choose another --out")
+    verdict = Path(out) / "verdict.json"
+    return json.loads(verdict.read_text(encoding="utf-8")) if verdict.exists() else None
+
+
 def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
                                photographs: bool = False, camera=None, progress=None) -> dict:
     """Run the continuum rung and write EXP: truth.csv, twin.toml, verdict.json, experiment.toml.
@@ -600,9 +614,7 @@ def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
         parameters["camera"] = camera.to_dict()
     toml = twin_toml(spec, parameters)
     marker = out / "twin.toml"
-    if marker.exists() and marker.read_text(encoding="utf-8") != toml:
-        raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
-                              "choose another --out")
+    finished_verdict(out, toml)  # refuses a folder holding a different experiment
     verdict = {**result.verdict.to_dict(), "experiment": spec.experiment_metadata(),
                "source": "continuum model I_s series (same cell definition as photographs)"}
     table = result.table
@@ -806,13 +818,9 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
                   "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
     toml = twin_toml(spec, parameters)
     marker = out / "twin.toml"
-    if marker.exists() and marker.read_text(encoding="utf-8") != toml:
-        raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
-                              "choose another --out")
-    if marker.exists() and (out / "verdict.json").exists():  # finished earlier
-        import json
-
-        return json.loads((out / "verdict.json").read_text(encoding="utf-8"))
+    finished = finished_verdict(out, toml)
+    if finished is not None:
+        return finished
     scene = _tube_scene(spec, tube, [bead, bead], tube_config.fill, spec.seed)
     writer = FolderWriter(out, spec)
     checkpoints = out / "checkpoints"

@@ -59,14 +59,12 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SimulationError
+from .errors import check as _check
 
 __all__ = ["PeriodicConfig", "PeriodicSlice", "LegResult", "build_slice", "legs",
            "run_leg", "run_trial", "tile", "periodic_experiment", "near_base_fraction"]
 
 
-def _check(name, value, ok, expected):
-    if not ok:
-        raise SimulationError(f"{name} must be {expected}, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -440,8 +438,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     from rockrotate.classify import classify_series
     from rockrotate.io.write import write_bytes, write_csv, write_json, write_text
 
-    from .experiments import (FolderWriter, _profiles, experiment_toml, protocol_parameters,
-                              twin_toml)
+    from .experiments import (FolderWriter, _profiles, experiment_toml, finished_verdict,
+                              protocol_parameters, twin_toml)
     from .protocol import TRIALS
     from .render import Camera, render
     from .units import CM, MM
@@ -457,11 +455,9 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
                   "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
     toml = twin_toml(spec, parameters)
     marker = out / "twin.toml"
-    if marker.exists() and marker.read_text(encoding="utf-8") != toml:
-        raise SimulationError(f"{out}: holds a different experiment (its twin.toml differs); "
-                              "choose another --out")
-    if marker.exists() and (out / "verdict.json").exists():
-        return json.loads((out / "verdict.json").read_text(encoding="utf-8"))
+    finished = finished_verdict(out, toml)
+    if finished is not None:
+        return finished
     piece = build_slice(small_diameter=spec.small_mm * MM, large_diameter=spec.large_mm * MM,
                         side=side, length=length, concentration=spec.concentration,
                         config=config, seed=spec.seed)
