@@ -169,6 +169,12 @@ def _pct(x: float) -> str:
     return f"{100 * x:.0f}%"
 
 
+def _statistic_text(d, conf: float) -> str:
+    """'S% of the control level (C% CI LO% to HI%)' for a decision ``d``."""
+    lo, hi = d.statistic_interval
+    return f"{_pct(d.statistic)} of the control level ({_pct(conf)} CI {_pct(lo)} to {_pct(hi)})"
+
+
 def _decide(name, quantity, diff: Estimate, reference, margin, rule, passed_fn, confidence):
     lo, hi = diff.interval(confidence)
     stat, slo, shi = diff.value / reference, lo / reference, hi / reference
@@ -295,9 +301,8 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
                     lambda s, lo, hi: (lo > 0 or hi < 0) and abs(s) >= margin_b, conf)
         decisions.append(d)
         text = (f"rock_rotate left {left.value:.3f} vs right {right.value:.3f}: difference "
-                f"{_pct(d.statistic)} of the control level {reference:.3f} "
-                f"({_pct(conf)} CI {_pct(d.statistic_interval[0])} to "
-                f"{_pct(d.statistic_interval[1])}), boundary margin {_pct(margin_b)}")
+                f"{_statistic_text(d, conf)}, control level {reference:.3f}, boundary margin "
+                f"{_pct(margin_b)}")
         if d.passed:
             reasons.append(f"left- and right-leaning rock_rotate series disagree: {text}")
             return result("boundary", reference)
@@ -324,9 +329,7 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
     decisions.append(mixed)
     text = (f"rock_rotate plateau {rr.value:.3f} +- {rr.uncertainty:.3f}, control "
             f"{ctrl.value:.3f} +- {ctrl.uncertainty:.3f} ({'+'.join(sides_r)}): control - "
-            f"rock_rotate = {_pct(mixed.statistic)} of the control level "
-            f"({_pct(conf)} CI {_pct(mixed.statistic_interval[0])} to "
-            f"{_pct(mixed.statistic_interval[1])}), margin {_pct(margin)}")
+            f"rock_rotate = {_statistic_text(mixed, conf)}, margin {_pct(margin)}")
     if mixed.passed:
         reasons.append(f"rock_rotate is clearly below control: {text}")
         return result("mixed", reference)
