@@ -543,25 +543,32 @@ def _chroma_distance(m1, c1, m2, c2) -> float:
 
 def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     """Components chained by "same hue, brightness within SHADE_RANGE": one bead colour's
-    lit face and rim may be split over several components."""
+    lit face and rim may be split over several components.
+
+    Pairs are joined nearest first, and never so that a cluster would hold two components
+    of distinct hues: a component of edge pixels that blend two colours lies near both and
+    would otherwise chain them into one.
+    """
     k = means.shape[0]
     members = list(range(k)) if members is None else [int(m) for m in members]
-    parent = list(range(k))
-
-    def find(i):
-        while parent[i] != i:
-            i = parent[i]
-        return i
-
+    dist = {(i, j): _chroma_distance(means[i], covs[i], means[j], covs[j])
+            for i in members for j in members if j > i}
+    group = {i: {i} for i in members}
+    for (i, j), d in sorted(dist.items(), key=lambda item: item[1]):
+        if d >= CHROMA_DISTINCT or abs(means[i][2] - means[j][2]) >= SHADE_RANGE:
+            continue
+        gi, gj = group[i], group[j]
+        if gi is gj or any(dist[min(a, b), max(a, b)] >= CHROMA_DISTINCT
+                           for a in gi for b in gj):
+            continue
+        gi |= gj
+        for m in gj:
+            group[m] = gi
+    out: list[list[int]] = []
     for i in members:
-        for j in members:
-            if j > i and (_chroma_distance(means[i], covs[i], means[j], covs[j]) < CHROMA_DISTINCT
-                    and abs(means[i][2] - means[j][2]) < SHADE_RANGE):
-                parent[find(i)] = find(j)
-    out: dict[int, list[int]] = {}
-    for i in members:
-        out.setdefault(find(i), []).append(i)
-    return list(out.values())
+        if min(group[i]) == i:
+            out.append(sorted(group[i]))
+    return out
 
 
 def _label_components(means, covs, weights, colors, x=None):

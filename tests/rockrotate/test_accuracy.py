@@ -215,7 +215,7 @@ KNOWN_SWEEP_FAILURES = {
     "white_black": "fraction_a off by up to 0.114 (same confusion); I_s within 0.016",
     "cream_black": "fraction_a off by up to 0.078 (same confusion); I_s within 0.003",
     "tiny_3_4": "fraction_a off by up to 0.036 on 3-4 px beads; I_s within 0.006",
-    "combined": "partial pattern seed 11 read as one colour (I_s 0 against 0.232)",
+    "combined": "fraction_a off by up to 0.035 (mixed pattern seed 10); I_s within 0.009",
 }
 
 

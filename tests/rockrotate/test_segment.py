@@ -101,3 +101,35 @@ def test_lut_kernel_equals_its_python_version(model):
     build_lut(*args[:6], sub_axes, 3, 8, floor, *hue, dark, full)
     np.testing.assert_array_equal(small, full)
     assert lut.shape == (N_U, N_U, N_W) and set(np.unique(lut)) <= {0, 1, 2}
+
+
+def _mixture(rows):
+    """Means, covariances and weights of ``(weight, (u1, u2, w), (s_u1, s_u2, s_w))`` rows."""
+    weights = np.array([r[0] for r in rows])
+    means = np.array([r[1] for r in rows], dtype=float)
+    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
+    return means, covs, weights / weights.sum()
+
+
+def test_a_blend_component_does_not_chain_two_hues_into_one(rng):
+    # The mixture fitted to a 'combined' photograph (partial pattern, seed 11): red lit
+    # faces (0, 5), blue (1, 3), edge pixels blending red and blue (2, within 3 Mahalanobis
+    # of both) and a broad dark rest (4). Chained pair by pair, the blend joined red and blue
+    # into one colour and the image read as one colour (I_s 0 against 0.232).
+    from rockrotate.segment import _colour_clusters, _label_components
+
+    means, covs, weights = _mixture([
+        (0.246, (1.631, 1.194, -2.526), (0.341, 0.261, 0.608)),
+        (0.191, (-0.614, -1.491, -2.243), (0.272, 0.366, 0.530)),
+        (0.070, (0.982, -0.206, -2.817), (0.555, 0.429, 0.616)),
+        (0.187, (-0.602, -1.610, -2.909), (0.433, 0.282, 0.382)),
+        (0.140, (0.829, -0.051, -4.455), (1.048, 1.236, 0.740)),
+        (0.167, (1.850, 1.198, -3.261), (0.199, 0.445, 0.451))])
+    clusters = _colour_clusters(means, covs, [0, 1, 2, 3, 5])
+    red, blue = {0, 5}, {1, 3}
+    assert not any(red & set(c) and blue & set(c) for c in clusters), clusters
+    pick = rng.choice(len(weights), size=4000, p=weights)
+    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
+                                                                           axis2=2))[pick]
+    classes = _label_components(means, covs, weights, None, x)[0]
+    assert classes[0] != classes[1] and {classes[0], classes[1]} == {1, 2}
