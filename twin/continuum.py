@@ -436,19 +436,29 @@ def photograph_intensity(profiles, case: ContinuumCase,
                          config: ContinuumConfig = ContinuumConfig()):
     """I_s [-] of the photograph of each profile (..., N) of one case -> (...).
 
-    Per-cell bead-pixel counts from :func:`cell_counts_from_profile`, then
-    :func:`rockrotate.mixing.intensity_of_segregation` (Eq. 13, default useful-cell rule).
+    The photograph's per-cell bead-pixel counts are those of :func:`cell_counts_from_profile`:
+    every pixel is a bead pixel, so every cell's total is its pixel area, the same for every
+    profile. The useful cells are therefore chosen once, by
+    :func:`rockrotate.mixing.useful_cells` on those areas, and Eq. 13 is evaluated for all
+    profiles at once: ``C_i`` is the cell's row-band mean c and ``C_avg`` the area-weighted mean
+    over the whole grid (:func:`rockrotate.mixing.fraction_a`), exactly as
+    :func:`rockrotate.mixing.intensity_of_segregation` computes it per photograph.
     """
-    from rockrotate.mixing import intensity_of_segregation
+    from rockrotate.grid import cell_edges
+    from rockrotate.mixing import useful_cells
 
     profiles = np.asarray(profiles, float)
     rows_px, cols_px = _pixels(case, config)
-    count_a, count_b = cell_counts_from_profile(profiles, rows_px=rows_px, cols_px=cols_px,
-                                                grid=config.grid)
-    shape = count_a.shape[-2:]
-    out = [intensity_of_segregation(a, b) for a, b in
-           zip(count_a.reshape((-1,) + shape), count_b.reshape((-1,) + shape))]
-    return np.array(out).reshape(profiles.shape[:-1])
+    rows, cols = config.grid
+    area = np.outer(np.diff(cell_edges(rows_px, rows)), np.diff(cell_edges(cols_px, cols)))
+    useful = useful_cells(area, np.zeros_like(area))
+    n = int(useful.sum())
+    _check("grid", config.grid, n >= 2, "at least 2 useful cells in the photograph")
+    c_rows = cell_concentrations(profiles, rows_px=rows_px, rows=rows)  # (..., rows)
+    c_cells = np.broadcast_to(c_rows[..., :, None], c_rows.shape + (cols,))
+    c_avg = np.sum(c_cells * area, axis=(-2, -1)) / area.sum()
+    deviation = np.where(useful, c_cells - c_avg[..., None, None], 0.0)
+    return np.sqrt(np.sum(deviation ** 2, axis=(-2, -1)) / (n - 1))
 
 
 def series_table(case: ContinuumCase, profiles, intensity, *,

@@ -153,6 +153,26 @@ def random_packing(lo, hi, radii_choices, probabilities, *, attempts: int, rng,
 
 
 @njit(**JIT)
+def _disc_cell(x, z, lo, cell, nx, nz):
+    """Index ``ix * nz + iz`` of the 2-D hash cell holding the point (x, z), clamped."""
+    ix = min(nx - 1, max(0, int((x - lo[0]) / cell)))
+    iz = min(nz - 1, max(0, int((z - lo[1]) / cell)))
+    return ix * nz + iz
+
+
+@njit(**JIT)
+def _fill_disc_cells(xz, lo, cell, nx, nz, head, nxt):
+    """Linked lists of the beads in each 2-D hash cell: ``head[c]`` the first bead of cell c,
+    ``nxt[i]`` the next bead after i (-1 ends a list). head: (nx * nz,), nxt: (N,) int64."""
+    for c in range(nx * nz):
+        head[c] = -1
+    for i in range(xz.shape[0]):
+        c = _disc_cell(xz[i, 0], xz[i, 1], lo, cell, nx, nz)
+        nxt[i] = head[c]
+        head[c] = i
+
+
+@njit(**JIT)
 def _relax_discs(xz, radii, lo, hi, cell, iterations, stop, head, nxt):
     """Push overlapping beads apart (Gauss-Seidel sweeps of pairwise overlap removal).
 
@@ -170,18 +190,11 @@ def _relax_discs(xz, radii, lo, hi, cell, iterations, stop, head, nxt):
     nz = max(1, int((hi[1] - lo[1]) / cell))
     worst = 0.0
     for _ in range(iterations):
-        for c in range(nx * nz):
-            head[c] = -1
-        for i in range(n):
-            ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
-            iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
-            c = ix * nz + iz
-            nxt[i] = head[c]
-            head[c] = i
+        _fill_disc_cells(xz, lo, cell, nx, nz, head, nxt)
         worst = 0.0
         for i in range(n):
-            ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
-            iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
+            home = _disc_cell(xz[i, 0], xz[i, 1], lo, cell, nx, nz)
+            ix, iz = home // nz, home % nz
             for jx in range(max(0, ix - 1), min(nx, ix + 2)):
                 for jz in range(max(0, iz - 1), min(nz, iz + 2)):
                     j = head[jx * nz + jz]
@@ -215,21 +228,15 @@ def _mark_overlaps(xz, radii, lo, hi, cell, tolerance, head, nxt, bad):
     n = xz.shape[0]
     nx = max(1, int((hi[0] - lo[0]) / cell))
     nz = max(1, int((hi[1] - lo[1]) / cell))
-    for c in range(nx * nz):
-        head[c] = -1
+    _fill_disc_cells(xz, lo, cell, nx, nz, head, nxt)
     for i in range(n):
-        ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
-        iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
-        c = ix * nz + iz
-        nxt[i] = head[c]
-        head[c] = i
         bad[i] = False
     marked = 0
     for i in range(n):
         if bad[i]:
             continue
-        ix = min(nx - 1, max(0, int((xz[i, 0] - lo[0]) / cell)))
-        iz = min(nz - 1, max(0, int((xz[i, 1] - lo[1]) / cell)))
+        home = _disc_cell(xz[i, 0], xz[i, 1], lo, cell, nx, nz)
+        ix, iz = home // nz, home % nz
         for jx in range(max(0, ix - 1), min(nx, ix + 2)):
             for jz in range(max(0, iz - 1), min(nz, iz + 2)):
                 j = head[jx * nz + jz]
@@ -569,6 +576,18 @@ def protocol_parameters(rocks: int) -> dict:
     return out
 
 
+def dem_twin_toml(spec: ExperimentSpec, rung: str, config, bead, tube, camera) -> str:
+    """``twin.toml`` of a DEM rung: the rung's config under ``rung`` (``tube_rung``,
+    ``periodic_rung``), the bead material, the tube, the protocol and the camera."""
+    from dataclasses import asdict
+
+    parameters = {rung: asdict(config), "material": asdict(bead),
+                  "tube": {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in asdict(tube).items()},
+                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
+    return twin_toml(spec, parameters)
+
+
 def finished_verdict(out: Path, toml: str) -> dict | None:
     """The verdict of an experiment already finished in ``out``, or None if it is not done.
 
@@ -796,8 +815,6 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
 
     Returns the verdict dictionary.
     """
-    from dataclasses import asdict
-
     from rockrotate.classify import classify_series
     from rockrotate.io.write import write_csv, write_json, write_text
 
@@ -812,11 +829,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     tube = Tube(length=spec.length_cm * CM, side=spec.height_cm * CM)
     bead = Material(restitution=tube_config.restitution,
                     youngs_modulus=tube_config.youngs_modulus)
-    parameters = {"tube_rung": asdict(tube_config), "material": asdict(bead),
-                  "tube": {k: list(v) if isinstance(v, tuple) else v
-                           for k, v in asdict(tube).items()},
-                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
-    toml = twin_toml(spec, parameters)
+    toml = dem_twin_toml(spec, "tube_rung", tube_config, bead, tube, camera)
     marker = out / "twin.toml"
     finished = finished_verdict(out, toml)
     if finished is not None:

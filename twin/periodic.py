@@ -53,7 +53,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -438,8 +438,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     from rockrotate.classify import classify_series
     from rockrotate.io.write import write_bytes, write_csv, write_json, write_text
 
-    from .experiments import (FolderWriter, _profiles, experiment_toml, finished_verdict,
-                              protocol_parameters, twin_toml)
+    from .experiments import (FolderWriter, _profiles, dem_twin_toml, experiment_toml,
+                              finished_verdict)
     from .protocol import TRIALS
     from .render import Camera, render
     from .units import CM, MM
@@ -449,11 +449,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     out = Path(out)
     side, length = spec.height_cm * CM, spec.length_cm * CM
     bead, tube = slice_materials(config, side)
-    parameters = {"periodic_rung": asdict(config), "material": asdict(bead),
-                  "tube": {k: list(v) if isinstance(v, tuple) else v
-                           for k, v in asdict(tube).items()},
-                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
-    toml = twin_toml(spec, parameters)
+    toml = dem_twin_toml(spec, "periodic_rung", config, bead, tube, camera)
     marker = out / "twin.toml"
     finished = finished_verdict(out, toml)
     if finished is not None:

@@ -221,3 +221,25 @@ def test_bad_case_and_inputs_are_errors():
         solve_legs(np.full(8, 1.5), 0.1, 0.1, legs=1, beta=0.2, alpha=4.0, invert=False)
     with pytest.raises(SimulationError, match="a must be finite"):
         solve_legs(np.full(8, 0.5), math.nan, 0.1, legs=1, beta=0.2, alpha=4.0, invert=False)
+
+
+def test_photograph_intensity_is_rockrotate_is_per_photograph(rng):
+    # The batched Eq. 13 equals rockrotate's per-image I_s on the same cell counts, on the
+    # default grid and on a coarse camera's 3x4 grid of unequal cells (16 x 18 px).
+    from rockrotate.mixing import intensity_of_segregation
+    from twin.continuum import photograph_intensity
+
+    profiles = rng.random((2, 3, 48))
+    for case, config in [
+            (ContinuumCase(small_diameter=3 * MM, large_diameter=5 * MM, length=0.46,
+                           height=1.8 * CM), ContinuumConfig()),
+            (ContinuumCase(small_diameter=3 * MM, large_diameter=5 * MM, length=0.02,
+                           height=1.8 * CM), ContinuumConfig(px_per_mm=0.9, grid=(3, 4)))]:
+        got = photograph_intensity(profiles, case, config)
+        rows_px = round(case.height * 1e3 * config.px_per_mm)
+        cols_px = round(case.length * 1e3 * config.px_per_mm)
+        count_a, count_b = cell_counts_from_profile(profiles, rows_px=rows_px, cols_px=cols_px,
+                                                    grid=config.grid)
+        expected = [[intensity_of_segregation(count_a[i, j], count_b[i, j]) for j in range(3)]
+                    for i in range(2)]
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)

@@ -1,0 +1,291 @@
+"""Fig. 5a from the twin: the phase diagram over Table I, K fitted at d_bar = 0.6 only.
+
+Continuum rung, dense: every Table I size pair at ``--lengths`` log-spaced tube lengths from
+``--min-cm`` to ``--max-cm`` (one :func:`twin.sweep.run_sweep`, timed), and the plain Table I
+sweep (5 pairs x 5 lengths) timed on its own, best of ``--repeats`` into fresh folders: the
+issue's "Table I in under a second".
+
+Periodic rung, coarse: the finished runs of a periodic sweep folder (``--periodic-dir``, made
+by ``twin sweep --fidelity periodic --out DIR``; minutes per run, so they are run beforehand,
+one at a time) over Table I pairs and the lengths found there; ``--run-periodic`` runs the
+missing ones of ``--periodic-lengths`` first.
+
+For each rung: K fitted (:func:`rockrotate.fit.fit_k`) on the d_bar = 0.6 runs only, as the
+paper did; then Eq. 16 with that K classifies every run and the misclassified count is given
+per size ratio (boundary and inconclusive runs are not counted either way). Also: whether each
+size ratio's verdict only ever moves from mixed to segregated as the tube lengthens (sorted by
+length, ignoring boundary/inconclusive runs), the verdicts at 46 and 246 cm (paper Fig. 2: all
+mix; Fig. 3: all segregate), and for d_bar = 0.6 the I_s series of a mixed, the most
+left/right-discordant (Fig. 4's boundary) and a segregated continuum run.
+
+Writes ``OUT/phase_diagram.png`` (both rungs), ``OUT/fig4_d0.6.png``, ``OUT/results.json``,
+``OUT/continuum/summary.csv`` and prints the tables.
+
+Usage::
+
+    python benchmarks/twin_phase_diagram.py [--out /tmp/twin-phase-diagram]
+        [--periodic-dir /tmp/ladder/periodic_sweep] [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+D_BAR_FIT = 0.6
+ORDER = {"mixed": 0, "boundary": 0.5, "segregated": 1}
+
+
+def time_table_one(repeats: int) -> dict:
+    """Wall and CPU time [s] of the continuum Table I sweep (25 runs, files written), best
+    of ``repeats`` (the first call, which loads the compiled kernels, is not counted)."""
+    from twin.sweep import run_sweep, sweep_specs
+
+    walls, cpus = [], []
+    for k in range(repeats + 1):
+        with tempfile.TemporaryDirectory() as folder:
+            wall, cpu = time.perf_counter(), time.process_time()
+            run_sweep(sweep_specs(), folder)
+            if k:
+                walls.append(time.perf_counter() - wall)
+                cpus.append(time.process_time() - cpu)
+    import os
+
+    return {"wall_s": min(walls), "cpu_s": min(cpus), "load": list(os.getloadavg())}
+
+
+def continuum_summary(out: Path, lengths_cm) -> tuple[pd.DataFrame, float]:
+    from twin.sweep import TABLE_ONE_PAIRS, run_sweep, sweep_specs
+
+    start = time.perf_counter()
+    summary = run_sweep(sweep_specs(TABLE_ONE_PAIRS, lengths_cm), out)
+    return summary, time.perf_counter() - start
+
+
+def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.DataFrame:
+    """Summary of the finished periodic runs under ``folder/runs`` (Table I pairs); with
+    ``run_lengths`` the missing runs at those lengths are run first (minutes each)."""
+    from twin.sweep import TABLE_ONE_PAIRS, run_sweep, sweep_specs
+
+    if run_lengths:
+        run_sweep(sweep_specs(TABLE_ONE_PAIRS, run_lengths, fidelity="periodic", rocks=rocks),
+                  folder)
+    found = []
+    for verdict in sorted(folder.glob("runs/*/verdict.json")):
+        meta = json.loads(verdict.read_text())["experiment"]
+        found.append((meta["small_mm"], meta["large_mm"], meta["length_cm"]))
+    if not found:
+        return pd.DataFrame()
+    pairs = sorted({(s, l) for s, l, _ in found})
+    lengths = sorted({length for _, _, length in found})
+    specs = [s for s in sweep_specs(pairs, lengths, fidelity="periodic", rocks=rocks)
+             if (s.small_mm, s.large_mm, s.length_cm) in set(found)]
+    # Every run is finished: run_sweep only reads them back and writes summary.csv.
+    return run_sweep(specs, folder)
+
+
+def fit_and_separation(summary: pd.DataFrame) -> dict:
+    """K fitted on the d_bar = 0.6 runs; Eq. 16 with it on every run, per size ratio."""
+    from rockrotate import theory
+    from rockrotate.fit import check_summary, fit_k
+
+    frame = check_summary(summary)
+    at = np.isclose(frame["size_ratio"], D_BAR_FIT, atol=0.005)
+    used = frame[at & frame["verdict"].isin(["mixed", "segregated", "boundary"])]
+    out: dict = {"fit_runs": int(len(used))}
+    try:
+        fit = fit_k(used["x"].to_numpy(), used["verdict"].to_numpy(), concentration=0.5)
+    except ValueError as error:  # RockrotateError: the 0.6 runs do not bound K
+        out["error"] = str(error)
+        return out
+    out.update(K=fit.K, K_interval=list(fit.K_interval), fit_misclassified=fit.misclassified_count)
+    k_paper = float(theory.model_constant(theory.PAPER_BETA, theory.PAPER_ALPHA, 0.5))
+    rows = []
+    for ratio, group in frame.groupby("size_ratio"):
+        decided = group[group["verdict"].isin(["mixed", "segregated"])]
+        predicted = np.where(decided["x"] / fit.K > 1.0, "mixed", "segregated")
+        paper = np.where(decided["x"] / k_paper > 1.0, "mixed", "segregated")
+        rows.append({"size_ratio": round(float(ratio), 3), "runs": int(len(group)),
+                     "decided": int(len(decided)),
+                     "misclassified": int(np.sum(predicted != decided["verdict"])),
+                     "misclassified_paper_K": int(np.sum(paper != decided["verdict"])),
+                     "boundary": int((group["verdict"] == "boundary").sum()),
+                     "inconclusive": int((group["verdict"] == "inconclusive").sum())})
+    out["by_size_ratio"] = rows
+    out["L_boundary_cm_d0.6"] = float(100 * 1.8 / (fit.K * 0.5 * (1 - D_BAR_FIT)))
+    return out
+
+
+def monotone(summary: pd.DataFrame) -> list[dict]:
+    """Per size ratio: the verdicts by length and whether they never go back to mixed."""
+    rows = []
+    for ratio, group in summary.groupby("size_ratio"):
+        group = group.sort_values("length_cm")
+        decided = [ORDER[v] for v in group["verdict"] if v in ORDER]
+        first_segregated = next((float(length) for length, v in
+                                 zip(group["length_cm"], group["verdict"])
+                                 if v == "segregated"), None)
+        rows.append({"size_ratio": round(float(ratio), 3),
+                     "never_back": bool(np.all(np.diff(decided) >= 0)) if decided else None,
+                     "first_segregated_cm": first_segregated,
+                     "verdicts": " ".join(f"{length:g}:{v[:3]}" for length, v in
+                                          zip(group["length_cm"], group["verdict"]))})
+    return rows
+
+
+def verdicts_at(summary: pd.DataFrame, length_cm: float) -> dict:
+    rows = summary[np.isclose(summary["length_cm"], length_cm)]
+    return {f"{r.small_mm:g}/{r.large_mm:g}": r.verdict for r in rows.itertuples()}
+
+
+def figure_four(out: Path, summary: pd.DataFrame) -> dict:
+    """I_s series of three d_bar = 0.6 continuum runs: mixed, boundary-like, segregated."""
+    from matplotlib.figure import Figure
+    from rockrotate.io.write import write_figure
+
+    rows = summary[np.isclose(summary["size_ratio"], D_BAR_FIT)].sort_values("length_cm")
+    discord = []
+    for row in rows.itertuples():
+        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        rr = table[table.trial == "rock_rotate"]
+        left = rr[rr.side == "left"]["intensity_of_segregation"].to_numpy()
+        right = rr[rr.side == "right"]["intensity_of_segregation"].to_numpy()
+        n = min(len(left), len(right), 6)
+        discord.append(float(np.mean(np.abs(left[:n] - right[:n]))))
+    rows = rows.assign(discord=discord)
+    mixed = rows[rows.verdict == "mixed"]
+    segregated = rows[rows.verdict == "segregated"]
+    at46 = mixed[np.isclose(mixed["length_cm"], 46.0)]
+    picks = {"mixed": (at46 if len(at46) else mixed).iloc[0] if len(mixed) else None,
+             "boundary (most left/right discordant)": rows.loc[rows["discord"].idxmax()],
+             "segregated": segregated.iloc[0] if len(segregated) else None}
+    figure = Figure(figsize=(10.0, 3.4), dpi=110, layout="constrained")
+    axes = figure.subplots(1, 3, sharey=True)
+    chosen = {}
+    for axis, (name, row) in zip(axes, picks.items()):
+        if row is None:
+            axis.set_title(f"{name}: none")
+            continue
+        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        for (trial, side), group in table.groupby(["trial", "side"]):
+            style = "-" if side == "left" else "--"
+            colour = "#1f77b4" if trial == "rock_rotate" else "#d62728"
+            axis.plot(group["step"], group["intensity_of_segregation"], style, color=colour,
+                      label=f"{trial} {side}")
+        axis.set_title(f"{name}\nL = {row.length_cm:g} cm, verdict {row.verdict}", fontsize=8)
+        axis.set_xlabel("step (photographs per side)")
+        chosen[name] = {"length_cm": float(row.length_cm), "verdict": row.verdict,
+                        "left_right_discord_first6": float(row.discord)}
+    axes[0].set_ylabel("$I_s$ (continuum)")
+    axes[0].legend(fontsize=7)
+    write_figure(out / "fig4_d0.6.png", figure)
+    return chosen
+
+
+def plot(out: Path, panels: list[tuple[str, pd.DataFrame, dict]]) -> None:
+    from matplotlib.figure import Figure
+    from rockrotate.io.write import write_figure
+    from rockrotate.report import plot_phase_diagram
+
+    figure = Figure(figsize=(6.5 * len(panels), 4.8), dpi=110, layout="constrained")
+    axes = np.atleast_1d(figure.subplots(1, len(panels)))
+    for axis, (name, summary, fitted) in zip(axes, panels):
+        plot_phase_diagram(summary, ax=axis)
+        if "K" in fitted:
+            d = np.linspace(0.3, 0.95, 200)
+            curve = 100.0 / (fitted["K"] * 0.5 * (1 - d))
+            axis.plot(d, curve, "--", color="#2ca02c",
+                      label=f"K fitted at d=0.6: {fitted['K']:.3g}")
+            lo, hi = fitted["K_interval"]
+            if lo is not None and hi is not None:
+                axis.fill_between(d, 100.0 / (hi * 0.5 * (1 - d)), 100.0 / (lo * 0.5 * (1 - d)),
+                                  color="#2ca02c", alpha=0.12,
+                                  label=f"K interval [{lo:.3g}, {hi:.3g}]")
+            axis.legend(fontsize=7, loc="upper left")
+        aspect = summary["length_cm"] / summary["height_cm"]
+        axis.set_yscale("log")
+        axis.set_ylim(0.7 * float(aspect.min()), 3.0 * float(aspect.max()))
+        axis.set_title(f"{name} rung ({len(summary)} runs); mixes below a curve", fontsize=9)
+    write_figure(out / "phase_diagram.png", figure)
+
+
+def report(name: str, summary: pd.DataFrame, fitted: dict) -> dict:
+    print(f"\n== {name} rung: {len(summary)} runs, verdicts "
+          f"{summary['verdict'].value_counts().to_dict()}")
+    if "K" in fitted:
+        lo, hi = fitted["K_interval"]
+        print(f"K fitted at d_bar = 0.6 ({fitted['fit_runs']} runs): {fitted['K']:.4g}, interval "
+              f"[{lo}, {hi}], {fitted['fit_misclassified']} of those misclassified; boundary "
+              f"for d_bar = 0.6 at L = {fitted['L_boundary_cm_d0.6']:.4g} cm (paper K = 2.2: "
+              "409 cm)")
+        print(pd.DataFrame(fitted["by_size_ratio"]).to_string(index=False))
+    else:
+        print(f"K at d_bar = 0.6 not fitted: {fitted.get('error')}")
+    steps = monotone(summary)
+    print(pd.DataFrame(steps).to_string(index=False))
+    at46, at246 = verdicts_at(summary, 46.0), verdicts_at(summary, 246.0)
+    print(f"46 cm (paper Fig. 2: all mixed): {at46 or 'not run'}")
+    print(f"246 cm (paper Fig. 3: all segregated): {at246 or 'not run'}")
+    return {"runs": len(summary), "fit": fitted, "monotone": steps, "at_46cm": at46,
+            "at_246cm": at246}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="/tmp/twin-phase-diagram", help="output folder")
+    parser.add_argument("--lengths", type=int, default=30, help="continuum lengths (30)")
+    parser.add_argument("--min-cm", type=float, default=20.0)
+    parser.add_argument("--max-cm", type=float, default=2000.0)
+    parser.add_argument("--repeats", type=int, default=3, help="Table I timing repeats")
+    parser.add_argument("--periodic-dir", default=None,
+                        help="periodic sweep folder (twin sweep --fidelity periodic --out DIR)")
+    parser.add_argument("--run-periodic", action="store_true",
+                        help="run the missing periodic runs at --periodic-lengths first")
+    parser.add_argument("--periodic-lengths", type=float, nargs="+", default=[20.0, 46.0])
+    parser.add_argument("--periodic-rocks", type=int, default=8)
+    parser.add_argument("--quick", action="store_true",
+                        help="8 continuum lengths, 1 timing repeat, no periodic runs")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.lengths, args.repeats, args.run_periodic = 8, 1, False
+    out = Path(args.out)
+    timing = time_table_one(args.repeats)
+    print(f"continuum Table I sweep (25 runs, verdicts and files): {timing['wall_s']:.3f} s wall, "
+          f"{timing['cpu_s']:.3f} s CPU, best of {args.repeats} (load {timing['load'][0]:.2f})")
+    lengths = np.round(np.geomspace(args.min_cm, args.max_cm, args.lengths), 1)
+    for fixed in (46.0, 246.0):  # the paper's Fig. 2 and Fig. 3 lengths, always present
+        lengths = np.unique(np.r_[lengths, fixed])
+    continuum, dense_s = continuum_summary(out / "continuum", lengths)
+    print(f"continuum dense sweep: {len(continuum)} runs in {dense_s:.2f} s")
+    results = {"table_one_timing": timing, "dense_runs": len(continuum), "dense_wall_s": dense_s}
+    panels = []
+    fitted = fit_and_separation(continuum)
+    results["continuum"] = report("continuum", continuum, fitted)
+    panels.append(("continuum", continuum, fitted))
+    results["continuum"]["fig4"] = figure_four(out, continuum)
+    print(f"d_bar = 0.6 series (continuum, {out / 'fig4_d0.6.png'}): "
+          f"{results['continuum']['fig4']}")
+    if args.periodic_dir:
+        periodic = periodic_summary(Path(args.periodic_dir),
+                                    run_lengths=args.periodic_lengths if args.run_periodic
+                                    else None, rocks=args.periodic_rocks)
+        if len(periodic):
+            fitted = fit_and_separation(periodic)
+            results["periodic"] = report("periodic", periodic, fitted)
+            panels.append(("periodic", periodic, fitted))
+    plot(out, panels)
+    from rockrotate.io.write import write_json
+
+    write_json(out / "results.json", results)
+    print(f"\nwrote {out / 'phase_diagram.png'}, {out / 'results.json'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
