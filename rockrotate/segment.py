@@ -57,6 +57,7 @@ SHADOW_GAP = (1.0, 3.2)    # log-brightness gap of a colour's own shadow below i
 MIN_COLOUR_WEIGHT = 0.04   # least share of the tube's pixels of a bead colour [-]
 FALLBACK_WEIGHT = 0.15     # least weight of a chromatically broad bead colour [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
+SAME_HUE_SHARE = 0.25      # share of a same-hue pair's brightness gap that is shading [-]
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
@@ -145,7 +146,8 @@ class ColourModel:
     dark_floor : (int, float, float) or None
         Hues too alike (e.g. black and white): ``(label, floor, core_w)`` of the darker
         colour; pixels between its floor (minimum-error threshold against the shadow below)
-        and its core brightness are that colour.
+        and ``core_w`` (its core's brightness plus two standard deviations, at most half way
+        to the lighter core) are that colour.
     context_px : int or None
         Probe distance [px] of the rule that gives a highlight on a dark bead to the bead
         (about half a small bead's radius, from the bead sizes); None: the default.
@@ -637,7 +639,13 @@ def _label_components(means, covs, weights, colors, x=None):
             near = int(np.argmin([abs(means[k][2] - m[2]) for m, _ in core_stats]))
         m_near = core_stats[near][0]
         same_hue = d[near] <= CHROMA_DISTINCT
-        if same_hue and abs(means[k][2] - m_near[2]) <= SHADE_RANGE:
+        # one hue for both colours: a component darker than the lighter core by less than
+        # a quarter of the cores' brightness gap is that colour's shading (a sphere's lit
+        # face spans ~1.5 in w); the darker colour's shading below it is its dark floor's
+        shade = SHADE_RANGE
+        if not distinct and m_near[2] == brightest and means[k][2] < brightest:
+            shade = max(SHADE_RANGE, SAME_HUE_SHARE * abs(gap))
+        if same_hue and abs(means[k][2] - m_near[2]) <= shade:
             classes[k] = near + 1
         elif same_hue and means[k][2] > brightest and m_near[2] == brightest or (
                 distinct and same_hue and means[k][2] > brightest):
@@ -655,7 +663,10 @@ def _label_components(means, covs, weights, colors, x=None):
         below = x[x[:, 2] < 0.5 * (wd + wb), 2]
         t = _minimum_error_threshold(below, wd - 3.0, wd + 0.5 * SHADE_RANGE)
         if t is not None and t < wd:
-            dark = (int(classes[kd]), float(t), float(wd))
+            # up to two standard deviations above the core: the brighter half of the dark
+            # beads' lit faces, which a broad grey component (highlights, blends) claims
+            top = min(wd + 2.0 * math.sqrt(covs[kd][2, 2]), 0.5 * (wd + wb))
+            dark = (int(classes[kd]), float(t), float(top))
     core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)

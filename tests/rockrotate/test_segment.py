@@ -133,3 +133,25 @@ def test_a_blend_component_does_not_chain_two_hues_into_one(rng):
                                                                            axis2=2))[pick]
     classes = _label_components(means, covs, weights, None, x)[0]
     assert classes[0] != classes[1] and {classes[0], classes[1]} == {1, 2}
+
+
+def test_a_light_colours_shading_component_is_that_colour_for_a_same_hue_pair(rng):
+    # The mixture of a black-and-white photograph (partial pattern, seed 12): void (0), white
+    # lit faces (1), black (2, 3), a grey of black highlights and blends (4) and the white
+    # beads' shaded rims (5), 0.61 below the white core. Left neither, the rims cost white
+    # 23 % of its pixels (fraction_a off by 0.066); they lie within a quarter of the 3.4
+    # brightness gap of the two cores and are white's. The grey between stays neither.
+    from rockrotate.segment import _label_components
+
+    s = (0.049, 0.049)
+    means, covs, weights = _mixture([
+        (0.079, (0.0, 0.0, -5.795), (*s, 0.364)), (0.288, (0.0, 0.0, -0.465), (*s, 0.198)),
+        (0.245, (0.0, 0.0, -3.883), (*s, 0.227)), (0.098, (0.0, 0.0, -4.309), (*s, 0.444)),
+        (0.175, (0.0, 0.0, -2.817), (*s, 0.583)), (0.115, (0.0, 0.0, -1.074), (*s, 0.389))])
+    pick = rng.choice(len(weights), size=4000, p=weights)
+    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
+                                                                           axis2=2))[pick]
+    classes, _, _, floors, cores, dark = _label_components(means, covs, weights, None, x)
+    assert classes[5] == classes[1] != 0 and classes[2] not in (0, classes[1])
+    assert classes[4] == 0 and classes[0] == 0
+    assert floors is None and cores is None and dark[0] == classes[2]
