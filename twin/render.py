@@ -137,14 +137,15 @@ class Camera:
                     else v) for k, v in asdict(self).items()}
 
 
-@dataclass(frozen=True, slots=True)
 class Photograph:
     """A rendered photograph with its exact truth.
 
     Attributes
     ----------
     image : ndarray of shape (R, C, 3), uint8
-        RGB photograph (after blur, fall-off, noise and the JPEG round trip, if any).
+        RGB photograph (after blur, fall-off, noise and the JPEG round trip, if any). With a
+        JPEG round trip it is decoded from ``encoded`` on first access (writing the file
+        needs only the bytes), then kept.
     labels : ndarray of shape (H, W), uint8
         Exact label image in the tube frame: 0 none, 1 A, 2 B; H across the height from the
         top of the photograph, W along x.
@@ -155,10 +156,21 @@ class Photograph:
         The JPEG file whose decoding is ``image`` (None without a JPEG round trip).
     """
 
-    image: NDArray[np.uint8]
-    labels: NDArray[np.uint8]
-    corners_xy: NDArray[np.float64]
-    encoded: bytes | None
+    __slots__ = ("_image", "labels", "corners_xy", "encoded")
+
+    def __init__(self, *, image, labels, corners_xy, encoded):
+        if image is None and encoded is None:
+            raise SimulationError("a Photograph needs its image or its JPEG bytes")
+        self._image = image
+        self.labels = labels
+        self.corners_xy = corners_xy
+        self.encoded = encoded
+
+    @property
+    def image(self) -> NDArray[np.uint8]:
+        if self._image is None:
+            self._image = decode_jpeg(self.encoded)
+        return self._image
 
 
 def _bands(rows_px, radii_px, n_rows, band):
@@ -176,7 +188,10 @@ def _bands(rows_px, radii_px, n_rows, band):
     return start, np.ascontiguousarray(beads[order])
 
 
-def _raster(centres, radii, depths, labels, truth, gains, shape, interior, camera, draw_image):
+def _raster(centres, radii, depths, labels, truth, gains, shape, interior, camera, draw_image,
+            finish_seed=None):
+    """Label image and, with ``draw_image``, the float shading (R, C, 3) [0-255], or with
+    ``finish_seed`` the final uint8 photograph (fall-off, noise, rounding: no blur)."""
     start, beads = _bands(centres[:, 0], radii, shape[0], camera.band_rows)
     light = np.asarray(camera.light, float)
     light /= np.linalg.norm(light)
@@ -187,12 +202,16 @@ def _raster(centres, radii, depths, labels, truth, gains, shape, interior, camer
     cutoff = (0.5 / (255.0 * camera.specular)) ** (1.0 / camera.shininess) if camera.specular > 0 \
         else 2.0
     shading = np.array([camera.ambient, camera.diffuse, camera.specular, camera.shininess, cutoff])
-    image = np.empty(shape + (3,), np.float32) if draw_image else np.empty((1, 1, 3), np.float32)
+    finished = finish_seed is not None
+    dtype = np.uint8 if finished else np.float32
+    image = np.empty(shape + (3,), dtype) if draw_image else np.empty((1, 1, 3), dtype)
     label_image = np.empty(shape, np.uint8)
     status = rasterise(centres, radii, depths, labels, truth, gains, start, beads,
                        camera.band_rows,
                        np.asarray(interior, float), colours, light, half, shading, image,
-                       label_image, np.empty(shape, np.int64), np.empty(shape), draw_image)
+                       label_image, np.empty(shape, np.int64), np.empty(shape), draw_image,
+                       finished, float(camera.falloff), float(camera.noise_sigma),
+                       _seed(finish_seed or 0))
     if status:
         raise SimulationError(f"bead {status - 1} has radius {radii[status - 1]!r} px; "
                               "radii must be finite and > 0")
@@ -261,8 +280,12 @@ def render(positions, radii, species, *, length: float, side: float, facing_wall
     photo_centres = np.ascontiguousarray(np.stack(
         [centre_r + u * sin_t + v * cos_t, centre_c + u * cos_t - v * sin_t], axis=1))
     interior = (centre_r, centre_c, cos_t, sin_t, 0.5 * width, 0.5 * height)
+    seed = camera.seed if seed is None else seed
+    # Without blur, the fall-off, noise and rounding happen in the rasteriser's shading pass
+    # (the same arithmetic as _finish, one pass less over the photograph).
+    fused = camera.blur_sigma == 0
     image, photo_labels = _raster(photo_centres, rad_px, depth_px, labels, truth, gains, shape,
-                                  interior, camera, True)
+                                  interior, camera, True, seed if fused else None)
     if angle == 0.0 and shape == (height + 2 * m, width + 2 * m):
         tube_labels = np.ascontiguousarray(photo_labels[m:m + height, m:m + width])
     else:
@@ -274,24 +297,45 @@ def render(positions, radii, species, *, length: float, side: float, facing_wall
     corners_uv = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [0.5 * width, 0.5 * height]
     corners_xy = np.stack([centre_c + corners_uv[:, 0] * cos_t - corners_uv[:, 1] * sin_t,
                            centre_r + corners_uv[:, 0] * sin_t + corners_uv[:, 1] * cos_t], 1)
-    final, encoded = _finish(image, camera, camera.seed if seed is None else seed)
-    return Photograph(image=final, labels=tube_labels, corners_xy=corners_xy, encoded=encoded)
+    if not fused:
+        image = _finish(image, camera, seed)
+    encoded = _encode(image, camera.jpeg_quality) if camera.jpeg_quality else None
+    return Photograph(image=None if encoded else image, labels=tube_labels,
+                      corners_xy=corners_xy, encoded=encoded)
+
+
+def _seed(seed: int) -> int:
+    return int(seed) & 0x7FFFFFFFFFFFFFFF
 
 
 def _finish(image, camera: Camera, seed: int):
-    """Blur, illumination fall-off, sensor noise, 8-bit quantisation and JPEG round trip."""
+    """Blur, illumination fall-off, sensor noise and 8-bit quantisation of the float shading."""
     import cv2
 
     if camera.blur_sigma > 0:
         image = cv2.GaussianBlur(image, (0, 0), camera.blur_sigma)
     out = np.empty(image.shape, np.uint8)
     finish(np.ascontiguousarray(image), float(camera.falloff), float(camera.noise_sigma),
-           int(seed) & 0x7FFFFFFFFFFFFFFF, out)
-    if not camera.jpeg_quality:
-        return out, None
-    ok, buffer = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR),
-                              [cv2.IMWRITE_JPEG_QUALITY, camera.jpeg_quality])
+           _seed(seed), out)
+    return out
+
+
+def _encode(image, quality: int) -> bytes:
+    """JPEG file of an RGB uint8 photograph at ``quality``."""
+    import cv2
+
+    ok, buffer = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+                              [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise SimulationError("could not encode the photograph as JPEG")
-    decoded = cv2.cvtColor(cv2.imdecode(buffer, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-    return decoded, buffer.tobytes()
+    return buffer.tobytes()
+
+
+def decode_jpeg(encoded: bytes) -> NDArray[np.uint8]:
+    """RGB uint8 array of a JPEG file's bytes."""
+    import cv2
+
+    decoded = cv2.imdecode(np.frombuffer(encoded, np.uint8), cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise SimulationError("could not decode the photograph's JPEG bytes")
+    return cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)

@@ -178,17 +178,59 @@ def test_compiled_raster_equals_plain_python(wall_scene):
     light = np.array([-0.3, -0.4, -0.866]) / np.linalg.norm([-0.3, -0.4, -0.866])
     half = (light + [0, 0, -1]) / np.linalg.norm(light + [0, 0, -1])
     shading = np.array([0.35, 0.75, 0.25, 40.0, 0.8])
+    args = (centres, radii, depths, labels, truth, gains, start, beads, 30, interior, colours,
+            light, half, shading)
     outputs = []
     for kernel in (rasterise, rasterise.py_func):
         image, lab = np.empty((30, 50, 3), np.float32), np.empty((30, 50), np.uint8)
-        status = kernel(centres, radii, depths, labels, truth, gains, start, beads, 30,
-                        interior, colours, light, half, shading, image, lab,
-                        np.empty((30, 50), np.int64), np.empty((30, 50)), True)
+        status = kernel(*args, image, lab, np.empty((30, 50), np.int64), np.empty((30, 50)),
+                        True, False, 0.0, 0.0, 0)
         assert status == 0
         outputs.append((image, lab))
     np.testing.assert_array_equal(outputs[0][1], outputs[1][1])
     np.testing.assert_allclose(outputs[0][0], outputs[1][0], atol=1e-3)
     assert 0 < np.count_nonzero(outputs[0][1]) < outputs[0][1].size
+    # The finished (uint8) shading pass applies exactly finish()'s fall-off, noise and
+    # rounding to the float shading, compiled and in plain Python.
+    two_pass = np.empty((30, 50, 3), np.uint8)
+    finish(outputs[0][0], 0.3, 6.0, 17, two_pass)
+    for kernel in (rasterise, rasterise.py_func):
+        fused, lab = np.empty((30, 50, 3), np.uint8), np.empty((30, 50), np.uint8)
+        assert kernel(*args, fused, lab, np.empty((30, 50), np.int64), np.empty((30, 50)),
+                      True, True, 0.3, 6.0, 17) == 0
+        np.testing.assert_array_equal(lab, outputs[0][1])
+        assert np.abs(fused.astype(int) - two_pass).max() <= (1 if kernel is not rasterise
+                                                             else 0)
+
+
+def test_one_pass_photograph_equals_the_two_pass_one(wall_scene, monkeypatch):
+    # Without blur render() finishes the photograph inside the rasteriser; the float shading
+    # -> finish() path (taken with blur) gives the same bytes.
+    import twin.render as render_module
+
+    original, calls = render_module._raster, []
+
+    def spy(*args):
+        calls.append(args)
+        return original(*args)
+
+    monkeypatch.setattr(render_module, "_raster", spy)
+    camera = Camera(px_per_mm=4.0, noise_sigma=3.0, falloff=0.3, seed=5)
+    args = (wall_scene["positions"], wall_scene["radii"], wall_scene["species"])
+    one_pass = render(*args, length=wall_scene["length"], side=SIDE, facing_wall=-1,
+                      camera=camera)
+    assert calls[0][-1] == camera.seed  # the one-pass path was taken
+    shading, labels = original(*calls[0][:-1])
+    assert shading.dtype == np.float32
+    two_pass = render_module._finish(shading, camera, camera.seed)
+    np.testing.assert_array_equal(one_pass.image, two_pass)
+    np.testing.assert_array_equal(one_pass.labels, labels[camera.margin_px:-camera.margin_px,
+                                                          camera.margin_px:-camera.margin_px])
+    jpeg = render(*args, length=wall_scene["length"], side=SIDE, facing_wall=-1,
+                  camera=Camera(px_per_mm=4.0, noise_sigma=3.0, falloff=0.3, seed=5,
+                                jpeg_quality=90))
+    decoded = cv2.imdecode(np.frombuffer(jpeg.encoded, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    np.testing.assert_array_equal(jpeg.image, decoded)  # decoded on first access
 
 
 def test_noise_is_seeded_unbiased_and_independent_of_threads():

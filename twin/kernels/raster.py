@@ -58,7 +58,7 @@ def inside_interior(r, c, interior):
 @njit(**JIT_PARALLEL)
 def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_beads, band,
               interior, colours, light, half, shading, image, label_image, winner, zbuffer,
-              draw_image):
+              draw_image, finished, falloff, sigma, seed):
     """Rasterise beads into a photograph and/or its label image.
 
     Parameters
@@ -87,13 +87,18 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
         Unit vectors towards the light and the Blinn half vector (camera frame).
     shading : (5,) float64
         ambient, diffuse, specular, shininess, highlight cutoff (see :func:`shade`).
-    image : (R, C, 3) float32
-        Output photograph (written only if ``draw_image``).
+    image : (R, C, 3) float32 or uint8
+        Output photograph (written only if ``draw_image``): the float shading [0-255], or
+        with ``finished`` the final 8-bit photograph (fall-off, noise and rounding applied
+        exactly as :func:`finish` would apply them to the float shading).
     label_image : (R, C) uint8
         Output labels: 0 none, 1 A, 2 B.
     winner : (R, C) int64; zbuffer : (R, C) float64
         Work space: bead index and depth of the nearest surface per pixel.
-    draw_image : bool
+    draw_image, finished : bool
+    falloff, sigma : float; seed : int
+        Used with ``finished``: fall-off fraction, noise sigma [grey levels] and noise seed,
+        as in :func:`finish`.
 
     Returns
     -------
@@ -107,6 +112,8 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
     n_bands = band_start.shape[0] - 1
     ambient, diffuse, specular, shininess = shading[0], shading[1], shading[2], shading[3]
     cutoff = shading[4]
+    norm = 1.0 / (0.25 * (rows * rows + cols * cols))
+    seed_hash = np.uint64(splitmix64(np.uint64(seed)))
     for b in prange(n_bands):
         r0 = b * band
         r1 = min(rows, r0 + band)
@@ -142,19 +149,31 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
                     continue
                 if i < 0:
                     k = 0 if inside_interior(r, c, interior) else 3
-                    for ch in range(3):
-                        image[r, c, ch] = colours[k, ch]
-                    continue
-                rad = radii[i]
-                nx = (c + 0.5 - centres[i, 1]) / rad
-                ny = (r + 0.5 - centres[i, 0]) / rad
-                nz = -math.sqrt(max(0.0, 1.0 - nx * nx - ny * ny))
-                factor, spec = shade(nx, ny, nz, light, half, ambient, diffuse, specular,
-                                     shininess, cutoff)
-                lab = labels[i]
-                gain = gains[i]
+                    factor, spec, gain = 1.0, 0.0, 1.0
+                else:
+                    rad = radii[i]
+                    nx = (c + 0.5 - centres[i, 1]) / rad
+                    ny = (r + 0.5 - centres[i, 0]) / rad
+                    nz = -math.sqrt(max(0.0, 1.0 - nx * nx - ny * ny))
+                    factor, spec = shade(nx, ny, nz, light, half, ambient, diffuse, specular,
+                                         shininess, cutoff)
+                    k = labels[i]
+                    gain = gains[i]
+                if finished:
+                    light_gain = falloff_gain(r, c, rows, cols, norm, falloff)
+                    pixel_hash = np.uint64(0)
+                    if sigma > 0.0:
+                        pixel_hash = np.uint64(splitmix64(seed_hash ^ np.uint64(r * cols + c)))
                 for ch in range(3):
-                    image[r, c, ch] = gain * (colours[lab, ch] * factor + 255.0 * spec)
+                    value = np.float32(gain * (colours[k, ch] * factor + 255.0 * spec))
+                    if not finished:
+                        image[r, c, ch] = value
+                        continue
+                    # finish()'s arithmetic on the float32 shading, exactly.
+                    out = value * light_gain
+                    if sigma > 0.0:
+                        out += sigma * noise_sample(pixel_hash, ch)
+                    image[r, c, ch] = to_uint8(out)
     return 0
 
 
@@ -168,19 +187,35 @@ def splitmix64(x):
 
 
 @njit(**JIT)
-def noise_sample(seed_hash, index):
-    """Approximately standard-normal sample for counter ``index`` (pure function of both).
+def noise_sample(pixel_hash, ch):
+    """Approximately standard-normal sample ``ch`` (0, 1 or 2) of a pixel's hash.
 
-    Irwin-Hall: the sum of the four 16-bit uniforms of one SplitMix64 hash, centred and scaled
-    to unit variance (exact mean and variance, tails cut at 3.46 sigma, kurtosis 2.7 instead
-    of 3) -- sensor noise at a few ns per sample, independent of the thread count.
+    Irwin-Hall: the sum of three 7-bit uniforms (bits ``21 ch`` to ``21 ch + 20`` of
+    ``pixel_hash``, a SplitMix64 hash of the pixel's counter), centred and scaled to unit
+    variance (exact mean, variance 1 - 2^-14, tails cut at 3 sigma, kurtosis 2.6 instead of
+    3) -- one hash gives a pixel's three channels, independent of the thread count.
     """
-    h = splitmix64(seed_hash ^ np.uint64(index))
-    mask = np.uint64(0xFFFF)
-    total = float(np.int64((h & mask) + ((h >> np.uint64(16)) & mask)
-                           + ((h >> np.uint64(32)) & mask) + (h >> np.uint64(48))))
-    # Each 16-bit uniform (k + 0.5) / 65536 has mean 1/2 and variance ~1/12.
-    return ((total + 2.0) / 65536.0 - 2.0) * 1.7320508075688772
+    bits = np.int64((pixel_hash >> np.uint64(21 * ch)) & np.uint64(0x1FFFFF))  # int64 from here
+    total = (bits & 127) + ((bits >> 7) & 127) + (bits >> 14)
+    # Each 7-bit uniform (k + 0.5) / 128 has mean 1/2 and variance ~1/12: the sum of three
+    # has variance ~1/4, so 2 (sum - 3/2) has unit variance.
+    return (total + 1.5) * (2.0 / 128.0) - 3.0
+
+
+@njit(**JIT)
+def falloff_gain(r, c, rows, cols, norm, falloff):
+    """Illumination gain ``1 - falloff d^2 norm`` of pixel (r, c) of a (rows, cols) photograph
+    (d: distance of the pixel centre from the photograph centre [px], norm: 1 / half-diagonal^2).
+    """
+    dr = r + 0.5 - 0.5 * rows
+    dc = c + 0.5 - 0.5 * cols
+    return 1.0 - falloff * (dr * dr + dc * dc) * norm
+
+
+@njit(**JIT)
+def to_uint8(value):
+    """Round half up and clip to [0, 255] (branch-free: min/max, then truncation of >= 0)."""
+    return np.uint8(min(max(value + 0.5, 0.0), 255.0))
 
 
 @njit(**JIT_PARALLEL)
@@ -188,22 +223,22 @@ def finish(image, falloff, sigma, seed, out):
     """Illumination fall-off, Gaussian noise and rounding to uint8, in parallel over rows.
 
     image: (R, C, 3) float32 [0-255]; falloff: brightness lost at the corners [-] (quadratic in
-    the distance from the centre over the half-diagonal); sigma: noise [grey levels], from
-    :func:`noise_sample`;
-    seed: int; out: (R, C, 3) uint8 output. Returns 0.
+    the distance from the centre over the half-diagonal, :func:`falloff_gain`); sigma: noise
+    [grey levels], :func:`noise_sample` of the hash of pixel counter ``r C + c``; seed: int;
+    out: (R, C, 3) uint8 output. Returns 0.
     """
     rows, cols = image.shape[0], image.shape[1]
     norm = 1.0 / (0.25 * (rows * rows + cols * cols))
-    seed_hash = splitmix64(np.uint64(seed))
+    seed_hash = np.uint64(splitmix64(np.uint64(seed)))
     for r in prange(rows):
-        dr = r + 0.5 - 0.5 * rows
         for c in range(cols):
-            dc = c + 0.5 - 0.5 * cols
-            gain = 1.0 - falloff * (dr * dr + dc * dc) * norm
+            gain = falloff_gain(r, c, rows, cols, norm, falloff)
+            pixel_hash = np.uint64(0)
+            if sigma > 0.0:
+                pixel_hash = np.uint64(splitmix64(seed_hash ^ np.uint64(r * cols + c)))
             for ch in range(3):
                 value = image[r, c, ch] * gain
                 if sigma > 0.0:
-                    value += sigma * noise_sample(seed_hash, 3 * (r * cols + c) + ch)
-                value = math.floor(value + 0.5)
-                out[r, c, ch] = 0 if value < 0.0 else (255 if value > 255.0 else int(value))
+                    value += sigma * noise_sample(pixel_hash, ch)
+                out[r, c, ch] = to_uint8(value)
     return 0
