@@ -36,8 +36,10 @@ its centre of mass, i.e. the depth-averaged velocity of the paper's t_f = L/U), 
 since the leg started. The leg ends at the first sample at which that distance reaches ``L``;
 then ``U_bar = distance / time`` and ``t_f = L / U_bar`` is the leg's duration less the last
 sample's overshoot. The bed accelerates from rest, so U_bar includes the start-up of the flow
-(the slice at 30 degrees need not reach a steady flow within a leg). A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and the leg
-is flagged ``capped``.
+(the slice at 30 degrees need not reach a steady flow within a leg, and with the default
+walls it does not: it accelerates throughout, ``end_speed`` about 2 ``U_bar``, which truth.csv
+records per leg). A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and
+the leg is flagged ``capped``.
 
 Photographs
 -----------
@@ -300,6 +302,8 @@ class LegResult:
     positions : ndarray (N, 3) [m] (x wrapped into the slice), at rest after the leg
     duration : float, the leg's simulated flow time (without the rest) [s]
     mean_speed : float, U_bar [m/s]
+    end_speed : float, the bed's downhill speed at the leg's last sample [m/s]: 2 U_bar for a
+    bed accelerating uniformly from rest, U_bar for one that flows steadily from the start
     travelled : float, distance the bed's centre of mass moved downhill [m]
     capped : bool, the leg hit ``max_leg_time`` before the bed travelled L
     steps : int, engine steps (flow and rest)
@@ -308,6 +312,7 @@ class LegResult:
     positions: np.ndarray
     duration: float
     mean_speed: float
+    end_speed: float
     travelled: float
     capped: bool
     steps: int
@@ -343,7 +348,8 @@ def run_leg(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) ->
         rest.run(int(math.ceil(config.rest_time / dt)))
         positions, steps = rest.positions, steps + rest.step
     return LegResult(positions=positions, duration=sim.time,
-                     mean_speed=travelled / sim.time, travelled=travelled, capped=capped,
+                     mean_speed=travelled / sim.time, end_speed=speed_before,
+                     travelled=travelled, capped=capped,
                      steps=steps)
 
 
@@ -481,6 +487,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
             record = {**{f"wall_c_r{i}": v for i, v in enumerate(wall)},
                       **{f"bulk_c_r{i}": v for i, v in enumerate(bulk)},
                       "rock": leg["rock"], "mean_speed": result.mean_speed,
+                      "end_speed": result.end_speed,
                       "flow_time": length / result.mean_speed, "leg_time": result.duration,
                       "capped": result.capped,
                       "near_base_small_fraction": near_base_fraction(

@@ -100,6 +100,8 @@ def test_leg_conserves_beads_wraps_and_measures_u_bar(piece, control_leg):
     assert np.all(np.abs(result.positions[:, 1:]) <= 0.5 * SIDE)
     # from rest, at most free fall down the slope: U_bar <= g sin(theta) t / 2 at the end
     assert result.mean_speed <= 0.5 * abs(leg["gravity"][0]) * result.duration
+    # the last sample's speed: positive, at most free fall's g sin(theta) t
+    assert 0 < result.end_speed <= abs(leg["gravity"][0]) * result.duration
 
 
 def test_same_seed_same_run_other_seed_other_packing(piece, control_leg):
@@ -168,6 +170,7 @@ def test_experiment_folder_truth_verdict_and_resume(tmp_path):
     assert truth.intensity_of_segregation.between(0, 1).all()
     assert (truth.mean_speed > 0).all() and not truth.capped.any()
     assert np.allclose(truth.flow_time, 0.03 / truth.mean_speed)
+    assert (truth.end_speed > 0).all()
     # the first leg is the same in both trials (same packing, same gravity)
     first = truth[truth.side == "right"].intensity_of_segregation.to_numpy()
     assert first[0] == first[1]
