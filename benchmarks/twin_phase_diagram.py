@@ -16,9 +16,10 @@ per size ratio (boundary and inconclusive runs are not counted either way). Also
 size ratio's verdict only ever moves from mixed to segregated as the tube lengthens (sorted by
 length, ignoring boundary/inconclusive runs), the verdicts at 46 and 246 cm (paper Fig. 2: all
 mix; Fig. 3: all segregate), and for d_bar = 0.6 the I_s series of a mixed, the most
-left/right-discordant (Fig. 4's boundary) and a segregated continuum run.
+left/right-discordant (Fig. 4's boundary) and a segregated run. Last, the continuum with the
+paper's beta, alpha times ``--scales``: how large Eq. 7's constants must be for Figs. 2 and 3.
 
-Writes ``OUT/phase_diagram.png`` (both rungs), ``OUT/fig4_d0.6.png``, ``OUT/results.json``,
+Writes ``OUT/phase_diagram.png`` (both rungs), ``OUT/fig4_d0.6_<rung>.png``, ``OUT/results.json``,
 ``OUT/continuum/summary.csv`` and prints the tables.
 
 Usage::
@@ -69,25 +70,27 @@ def continuum_summary(out: Path, lengths_cm) -> tuple[pd.DataFrame, float]:
 
 
 def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.DataFrame:
-    """Summary of the finished periodic runs under ``folder/runs`` (Table I pairs); with
-    ``run_lengths`` the missing runs at those lengths are run first (minutes each)."""
-    from twin.sweep import TABLE_ONE_PAIRS, run_sweep, sweep_specs
+    """Summary rows of every finished periodic run under ``folder/runs`` (any pair, length
+    or number of rocks; written to ``folder/summary_all.csv``); with ``run_lengths`` the
+    missing Table I runs at those lengths are run first (minutes each)."""
+    from rockrotate.io.write import write_csv
+    from rockrotate.pipeline import SUMMARY_COLUMNS
+    from twin.sweep import TABLE_ONE_PAIRS, run_sweep, summary_row, sweep_specs
 
     if run_lengths:
         run_sweep(sweep_specs(TABLE_ONE_PAIRS, run_lengths, fidelity="periodic", rocks=rocks),
                   folder)
-    found = []
+    rows = []
     for verdict in sorted(folder.glob("runs/*/verdict.json")):
-        meta = json.loads(verdict.read_text())["experiment"]
-        found.append((meta["small_mm"], meta["large_mm"], meta["length_cm"]))
-    if not found:
+        record = json.loads(verdict.read_text())
+        images = len(pd.read_csv(verdict.parent / "truth.csv"))
+        rows.append(summary_row(record, verdict.parent, images=images, fidelity="periodic"))
+    if not rows:
         return pd.DataFrame()
-    pairs = sorted({(s, l) for s, l, _ in found})
-    lengths = sorted({length for _, _, length in found})
-    specs = [s for s in sweep_specs(pairs, lengths, fidelity="periodic", rocks=rocks)
-             if (s.small_mm, s.large_mm, s.length_cm) in set(found)]
-    # Every run is finished: run_sweep only reads them back and writes summary.csv.
-    return run_sweep(specs, folder)
+    summary = pd.DataFrame(rows).reindex(columns=list(SUMMARY_COLUMNS) + ["fidelity",
+                                                                          "source"])
+    write_csv(folder / "summary_all.csv", summary)
+    return summary
 
 
 def fit_and_separation(summary: pd.DataFrame) -> dict:
@@ -131,11 +134,20 @@ def monotone(summary: pd.DataFrame) -> list[dict]:
         first_segregated = next((float(length) for length, v in
                                  zip(group["length_cm"], group["verdict"])
                                  if v == "segregated"), None)
-        rows.append({"size_ratio": round(float(ratio), 3),
-                     "never_back": bool(np.all(np.diff(decided) >= 0)) if decided else None,
-                     "first_segregated_cm": first_segregated,
-                     "verdicts": " ".join(f"{length:g}:{v[:3]}" for length, v in
-                                          zip(group["length_cm"], group["verdict"]))})
+        last_mixed = max((float(length) for length, v in
+                          zip(group["length_cm"], group["verdict"]) if v == "mixed"),
+                         default=None)
+        row = {"size_ratio": round(float(ratio), 3), "lengths": int(len(group)),
+               "never_back": bool(np.all(np.diff(decided) >= 0)) if decided else None,
+               "last_mixed_cm": last_mixed, "first_segregated_cm": first_segregated}
+        if len(group) <= 8:
+            row["verdicts"] = " ".join(f"{length:g}:{v[:3]}" for length, v in
+                                       zip(group["length_cm"], group["verdict"]))
+        else:
+            other = group[~group["verdict"].isin(["mixed", "segregated"])]
+            row["verdicts"] = " ".join(f"{length:g}:{v[:3]}" for length, v in
+                                       zip(other["length_cm"], other["verdict"])) or "-"
+        rows.append(row)
     return rows
 
 
@@ -144,8 +156,9 @@ def verdicts_at(summary: pd.DataFrame, length_cm: float) -> dict:
     return {f"{r.small_mm:g}/{r.large_mm:g}": r.verdict for r in rows.itertuples()}
 
 
-def figure_four(out: Path, summary: pd.DataFrame) -> dict:
-    """I_s series of three d_bar = 0.6 continuum runs: mixed, boundary-like, segregated."""
+def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
+    """I_s series of three d_bar = 0.6 runs of a rung: mixed, boundary-like, segregated, into
+    ``OUT/fig4_d0.6_<rung>.png``."""
     from matplotlib.figure import Figure
     from rockrotate.io.write import write_figure
 
@@ -182,10 +195,38 @@ def figure_four(out: Path, summary: pd.DataFrame) -> dict:
         axis.set_xlabel("step (photographs per side)")
         chosen[name] = {"length_cm": float(row.length_cm), "verdict": row.verdict,
                         "left_right_discord_first6": float(row.discord)}
-    axes[0].set_ylabel("$I_s$ (continuum)")
+    axes[0].set_ylabel(f"$I_s$ ({rung} rung)")
     axes[0].legend(fontsize=7)
-    write_figure(out / "fig4_d0.6.png", figure)
+    write_figure(out / f"fig4_d0.6_{rung}.png", figure)
     return chosen
+
+
+def constant_scan(scales, lengths_cm) -> list[dict]:
+    """The continuum with the paper's beta, alpha times each scale: where d_bar = 0.6 (3/5 mm)
+    first segregates, and the Table I verdicts at 46 and 246 cm (Figs. 2 and 3)."""
+    from rockrotate.classify import classify_series
+    from twin.continuum import ContinuumConfig, series_table, simulate
+    from twin.sweep import CONTINUUM_ROCKS, TABLE_ONE_PAIRS, sweep_specs
+
+    rows = []
+    for scale in scales:
+        config = ContinuumConfig(beta=0.2 * scale, alpha=4.0 * scale)
+        specs = (sweep_specs([(3.0, 5.0)], lengths_cm)
+                 + sweep_specs(TABLE_ONE_PAIRS, [46.0, 246.0]))
+        cases = [spec.case() for spec in specs]
+        profiles, intensity = simulate(cases, rocks=CONTINUUM_ROCKS, config=config)
+        verdict = [classify_series(series_table(case, profiles[k], intensity[k],
+                                                config=config)).verdict
+                   for k, case in enumerate(cases)]
+        dense = verdict[:len(lengths_cm)]
+        first = next((float(length) for length, v in zip(lengths_cm, dense)
+                      if v == "segregated"), None)
+        table = verdict[len(lengths_cm):]
+        rows.append({"scale": scale, "beta": 0.2 * scale, "alpha": 4.0 * scale,
+                     "d0.6_first_segregated_cm": first,
+                     "at_46cm": " ".join(v[:3] for v in table[0::2]),
+                     "at_246cm": " ".join(v[:3] for v in table[1::2])})
+    return rows
 
 
 def plot(out: Path, panels: list[tuple[str, pd.DataFrame, dict]]) -> None:
@@ -249,11 +290,15 @@ def main(argv=None) -> int:
                         help="run the missing periodic runs at --periodic-lengths first")
     parser.add_argument("--periodic-lengths", type=float, nargs="+", default=[20.0, 46.0])
     parser.add_argument("--periodic-rocks", type=int, default=8)
+    parser.add_argument("--scales", type=float, nargs="+", default=[1, 2, 4, 8, 12, 16],
+                        help="factors on the paper's beta, alpha for the continuum scan")
     parser.add_argument("--quick", action="store_true",
-                        help="8 continuum lengths, 1 timing repeat, no periodic runs")
+                        help="8 continuum lengths, 1 timing repeat, scales 1 and 12, no "
+                        "periodic runs")
     args = parser.parse_args(argv)
     if args.quick:
         args.lengths, args.repeats, args.run_periodic = 8, 1, False
+        args.scales = [1, 12]
     out = Path(args.out)
     timing = time_table_one(args.repeats)
     print(f"continuum Table I sweep (25 runs, verdicts and files): {timing['wall_s']:.3f} s wall, "
@@ -268,9 +313,14 @@ def main(argv=None) -> int:
     fitted = fit_and_separation(continuum)
     results["continuum"] = report("continuum", continuum, fitted)
     panels.append(("continuum", continuum, fitted))
-    results["continuum"]["fig4"] = figure_four(out, continuum)
-    print(f"d_bar = 0.6 series (continuum, {out / 'fig4_d0.6.png'}): "
+    results["continuum"]["fig4"] = figure_four(out, continuum, "continuum")
+    print(f"d_bar = 0.6 series ({out / 'fig4_d0.6_continuum.png'}): "
           f"{results['continuum']['fig4']}")
+    scan = constant_scan(args.scales, lengths)
+    print("\n== continuum with the paper's beta, alpha scaled (Table I pairs in the order "
+          "2/5 2/4 3/5 2/3 3/4; paper: all mix at 46 cm, all segregate at 246 cm)")
+    print(pd.DataFrame(scan).to_string(index=False))
+    results["continuum_constant_scan"] = scan
     if args.periodic_dir:
         periodic = periodic_summary(Path(args.periodic_dir),
                                     run_lengths=args.periodic_lengths if args.run_periodic
@@ -279,6 +329,10 @@ def main(argv=None) -> int:
             fitted = fit_and_separation(periodic)
             results["periodic"] = report("periodic", periodic, fitted)
             panels.append(("periodic", periodic, fitted))
+            if np.isclose(periodic["size_ratio"], D_BAR_FIT).sum() >= 2:
+                results["periodic"]["fig4"] = figure_four(out, periodic, "periodic")
+                print(f"d_bar = 0.6 series ({out / 'fig4_d0.6_periodic.png'}): "
+                      f"{results['periodic']['fig4']}")
     plot(out, panels)
     from rockrotate.io.write import write_json
 

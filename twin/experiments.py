@@ -614,8 +614,9 @@ def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
     species follow the model's depth profile (:func:`render_profile`) into the DESIGN layout,
     so that ``rockrotate analyze EXP`` can read the folder; truth.csv's
     ``intensity_of_segregation`` and ``fraction_a`` are then those of the photographs' exact
-    label images, and the model's own series is ``model_intensity_of_segregation``. Photographs already written (with their label image) are kept, so a
-    killed run resumes where it stopped. ``twin.toml`` is written last: its presence with the
+    label images, and the model's own series is ``model_intensity_of_segregation``.
+    Photographs already written (with their label image) are kept, so a killed run resumes
+    where it stopped. ``twin.toml`` is written last: its presence with the
     same content marks the folder finished. A folder holding a different experiment is an
     error.
 
