@@ -1,8 +1,11 @@
-"""Make a small synthetic experiment folder with the test painter (until the twin makes one).
+"""Make a small synthetic experiment folder with rockrotate's test painter.
+
+The shipped sample (``sample_data/twin-3-5mm-46cm``) is made by the digital twin; this script
+paints the simpler, twin-free folders the pipeline tests use (tests/rockrotate/_rr_painted.py).
 
 Usage (from the repository root)::
 
-    python sample_data/make_painted_sample.py                      # sample_data/exp-3-5mm-46cm
+    python sample_data/make_painted_sample.py --out /tmp/exp-3-5mm-46cm   # case mixed, seed 46
     python sample_data/make_painted_sample.py --out DIR --case boundary --steps 8 --seed 3
 
 Each photograph is painted by :func:`rockrotate.painter.paint_tube` with a pattern whose
@@ -131,9 +134,8 @@ def write_painted_experiment(folder: str | Path, *, case: str = "mixed", steps: 
 
 
 def main(argv=None) -> int:
-    here = Path(__file__).resolve().parent
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(here / "exp-3-5mm-46cm"))
+    parser.add_argument("--out", required=True, help="experiment folder to write")
     parser.add_argument("--case", choices=sorted(CASES), default="mixed")
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--seed", type=int, default=46)
