@@ -10,7 +10,8 @@ from rockrotate.cli import main
 
 @pytest.fixture(scope="module")
 def readme_run(tmp_path_factory):
-    """README: rockrotate analyze sample_data/exp-3-5mm-46cm --out out/exp-3-5mm-46cm-analysis"""
+    """The painted 40-photograph folder (tests/rockrotate/_rr_painted.py), analysed as the README
+    analyses the shipped sample (tests/test_sample_data.py runs the README command itself)."""
     out = tmp_path_factory.mktemp("readme") / "out" / "exp-3-5mm-46cm-analysis"
     with pytest.MonkeyPatch.context() as patch:
         patch.chdir(SAMPLE.parents[1])
