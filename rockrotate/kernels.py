@@ -12,180 +12,251 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .segment import N_U, N_W
+
 JIT = dict(nogil=True, cache=True, error_model="numpy")
 JIT_PARALLEL = {**JIT, "parallel": True}
 
 
-@njit(**JIT)
-def _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale):
-    """LUT label of raw channel values (r, g, b) under illumination shift ``shift``."""
-    nu = lut.shape[0]
-    nw = lut.shape[2]
-    i1 = min(max(int(tabs[r, 0] - tabs[g, 0] + off1), 0), nu - 1)
-    i2 = min(max(int(tabs[r, 1] + tabs[g, 1] - 2.0 * tabs[b, 1] + off2), 0), nu - 1)
-    i3 = min(max(int(tabs[r, 2] + tabs[g, 2] + tabs[b, 2] + off3 - shift * w_scale), 0), nw - 1)
-    return lut[i1, i2, i3]
+# Fixed-point layout of the packed per-value tables (``measure._packed_tables``): one int64 per
+# raw channel value holds three biased FIX_BITS fixed-point fields (the value's contributions to
+# the LUT coordinates u1, u2 and w, in bins) and a clipped-value flag, so the three table reads
+# of a pixel add up to all three coordinates at once.
+FIX_BITS = 10                     # fractional bits of a bin coordinate [-]
+FIELD_BITS = 20                   # bits per field [-]
+FIELD_MASK = (1 << FIELD_BITS) - 1
+SAT_FLAG = 1 << 60                # set in the entry of a clipped raw value
+ROUND_BIAS = 1 << 40              # makes the rounded fixed-point shift positive before truncation
+RUN_MIN = 16                      # rows and columns this long or longer use the run path [px]
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _lut_index(acc, o1, o2, o3, s):
+    """Flat index into the (N_U, N_U, N_W) LUT of a packed sum ``acc`` of the three channel
+    entries, with ``s`` the pixel's illumination shift in fixed-point w bins (clamped)."""
+    i1 = min(max((((acc >> (2 * FIELD_BITS)) & FIELD_MASK) + o1) >> FIX_BITS, 0), N_U - 1)
+    i2 = min(max((((acc >> FIELD_BITS) & FIELD_MASK) + o2) >> FIX_BITS, 0), N_U - 1)
+    i3 = min(max(((acc & FIELD_MASK) + o3 - s) >> FIX_BITS, 0), N_W - 1)
+    return (i1 * N_U + i2) * N_W + i3
 
 
 @njit(**JIT)
-def _label_at(rgb, row, col, tabs, lut, off1, off2, off3, shift, w_scale, sat):
-    """LUT label of image pixel (row, col) under illumination shift ``shift``; 0 outside."""
-    if row < 0 or row >= rgb.shape[0] or col < 0 or col >= rgb.shape[1]:
+def _bin_label(acc, lut, o1, o2, o3, s):
+    """LUT label of a packed sum ``acc`` (:func:`_lut_index`); 0 for a clipped pixel."""
+    if acc >= SAT_FLAG:
         return 0
-    r = rgb[row, col, 0]
-    g = rgb[row, col, 1]
-    b = rgb[row, col, 2]
-    if r >= sat or g >= sat or b >= sat:
-        return 0
-    return _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
+    return lut[_lut_index(acc, o1, o2, o3, s)]
+
+
+@njit(**JIT)
+def _pixel_sum(img, packed, row, col):
+    """Packed sum of the three channel entries of image pixel (row, col)."""
+    return (packed[0, img[row, col, 0]] + packed[1, img[row, col, 1]]
+            + packed[2, img[row, col, 2]])
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="never")
-def _context_label(rgb, row, col, r, g, b, tabs, lut, off1, off2, off3, shift, w_scale, sat,
-                   ctx_label, ctx_w, ctx_d):
-    """Dark-bead highlight rule: ``ctx_label`` when the pixel is brighter than ``ctx_w`` and
-    at least three of the four pixels ``ctx_d`` away are ``ctx_label``, else 0."""
-    wv = (tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0) - shift
-    if wv < ctx_w:
+def _context_label(img, row, col, acc, packed, lut, o1, o2, o3, s, context):
+    """Dark-bead highlight rule: ``context[0]`` when the pixel's corrected brightness reaches
+    ``context[1]`` (fixed-point w bins) and at least three of the four pixels ``context[2]``
+    away are labelled ``context[0]``, else 0."""
+    if acc >= SAT_FLAG or (acc & FIELD_MASK) + o3 - s < context[1]:
         return 0
+    want = context[0]
+    d = context[2]
+    h = img.shape[0]
+    w = img.shape[1]
     hits = 0
-    for dr, dc in ((0, -ctx_d), (0, ctx_d), (-ctx_d, 0), (ctx_d, 0)):
-        if _label_at(rgb, row + dr, col + dc, tabs, lut, off1, off2, off3, shift, w_scale,
-                     sat) == ctx_label:
-            hits += 1
-    return ctx_label if hits >= 3 else 0
+    for dr, dc in ((0, -d), (0, d), (-d, 0), (d, 0)):
+        r = row + dr
+        c = col + dc
+        if 0 <= r < h and 0 <= c < w:
+            if _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s) == want:
+                hits += 1
+    return want if hits >= 3 else 0
+
+
+@njit(**JIT)
+def _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stop):
+    """Length of the run of tube pixels from column ``j`` on that sample image row ``row``
+    at image columns ``col, col + 1, ...`` (inside the image, before column ``stop``)."""
+    k = min(n_cols, stop) - j
+    k = min(k, w - col)
+    if ay > 0.0:
+        k = min(k, int(min((row + 1.0 - yf) / ay, 1e9)) + 1)
+    elif ay < 0.0:
+        k = min(k, int(min((yf - row) / -ay, 1e9)) + 1)
+    if ax < 1.0:
+        k = min(k, int(min((xf - col) / (1.0 - ax), 1e9)) + 1)
+    # the coordinates are monotonic in j: the run holds if its last pixel does
+    while k > 1:
+        t = j + k - 1
+        if int(by + t * ay) == row and by + t * ay >= 0.0 and int(bx + t * ax) == col + k - 1:
+            break
+        k -= 1
+    return max(k, 1)
+
+
+@njit(**JIT)
+def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
+    """Pixels of A and B among ``pixels[col:col + k]`` (one image row), tube columns from
+    ``j`` (the hot loop: no labels, no context rule)."""
+    n_a = 0
+    n_b = 0
+    p0 = packed[0]
+    p1 = packed[1]
+    p2 = packed[2]
+    for t in range(k):
+        c = col + t
+        acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
+        label = lut[_lut_index(acc, o1, o2, o3, shift[j + t])]
+        label = label if acc < SAT_FLAG else 0
+        n_a += label & 1
+        n_b += label >> 1
+    return n_a, n_b
+
+
+@njit(**JIT)
+def _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2, o3, context, labels,
+               write_labels, brightness, fix_w, w_lo):
+    """:func:`_count_run` with the context rule and, when asked, the label and brightness
+    images (tube row ``i``)."""
+    n_a = 0
+    n_b = 0
+    for t in range(k):
+        s = shift[j + t]
+        acc = _pixel_sum(img, packed, row, col + t)
+        label = _bin_label(acc, lut, o1, o2, o3, s)
+        if label == 0 and context[0] > 0:
+            label = _context_label(img, row, col + t, acc, packed, lut, o1, o2, o3, s, context)
+        n_a += label & 1
+        n_b += label >> 1
+        if write_labels:
+            labels[i, j + t] = label
+            brightness[i, j + t] = ((acc & FIELD_MASK) + o3 - s) / fix_w + w_lo
+    return n_a, n_b
 
 
 @njit(**JIT_PARALLEL)
-def classify_tube(rgb, tabs, frame, poly, lut, offsets, sat, row_cell, col_cell,
-                  row_counts, labels, write_labels, brightness, context):
+def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
+                  labels, write_labels, brightness, context):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
     ----------
-    rgb : (H, W, 3) uint8 or uint16
-        The photograph, RGB.
-    tabs : (2**bits, 4) float64
-        Per raw channel value ``v`` (one row, so a pixel reads three rows) with ``l = log(linear(v) + eps)``: ``l s_u / sqrt 2``,
-        ``l s_u / sqrt 6``, ``l s_w / 3`` and ``l`` (s_u, s_w: LUT bins per unit of u, w).
-    frame : (7,) float64
-        ``origin_x, origin_y, along_x, along_y, across_x, across_y`` [px] and unused.
-        Tube-frame pixel (i, j) samples image pixel ``floor(origin + (j + .5) along
-        + (i + .5) across)``.
+    img : (H, W, 3) uint8 or uint16
+        The photograph, channels in any order (``packed`` follows it).
+    packed : (3, 2**bits) int64
+        Per raw value ``v`` of image channel ``c``: the value's contributions to the LUT
+        coordinates ``(u1, u2, w)`` in bins, fixed point with ``FIX_BITS`` fractional bits and
+        biased non-negative, in fields ``FIELD_BITS`` wide (u1 highest), plus ``SAT_FLAG`` for
+        a clipped value (``measure._packed_tables``).
+    frame : (8,) float64
+        ``origin_x, origin_y, along_x, along_y, across_x, across_y`` [px], the LUT's w bins
+        per unit of w and its lower w edge (for ``brightness``). Tube-frame pixel (i, j) samples image pixel ``floor(origin + (j + .5)
+        along + (i + .5) across)``.
     poly : (4, 4) float64
         Illumination field ``f = sum coef[d, e] p**d q**e`` (log), with
         ``p = (j + .5) / n_cols - .5`` and ``q = (i + .5) / n_rows - .5``.
-    lut : (nu, nu, nw) uint8
-        Label per quantised ``(u1, u2, w - f)``.
-    offsets : (3,) float64
-        ``-u_lo s_u, -u_lo s_u, -w_lo s_w``: bin = int(scaled value + offset), clamped.
-    sat : int
-        Raw value at which a channel counts as clipped (label 0).
+    lut : (N_U * N_U * N_W,) int32
+        Label per quantised ``(u1, u2, w - f)`` (``segment.lookup_table`` flattened; int32
+        for gathered loads).
+    offsets : (3,) int64
+        Added to each field (removing the biases and the LUT's lower edges) before the shift
+        by ``FIX_BITS`` gives the bin; clamped to the table.
     row_cell : (n_rows,) int64, col_cell : (n_cols,) int64
-        Cell row of each tube row, cell column of each tube column (``grid.cell_index``).
+        Cell row of each tube row, cell column of each tube column (``grid.cell_index``,
+        non-decreasing).
     row_counts : (n_rows, n_cell_cols, 2) int64, zeroed
         Output: pixels of A (``[..., 0]``) and B (``[..., 1]``) per tube row and cell column.
     labels : (n_rows, n_cols) uint8, or (1, 1) when ``write_labels`` is False
-        Output label image of the tube frame.
+        Output label image of the tube frame (0 outside the image).
     write_labels : bool
     brightness : (n_rows, n_cols) float32, or (1, 1)
-        Output with the labels: illumination-corrected log brightness ``w - f``.
-    context : (3,) float64
-        ``[label, w_min, distance]``: a pixel the table calls neither but brighter than
-        ``w_min`` becomes ``label`` when at least three of the four pixels ``distance`` px
-        away (left, right, up, down) are ``label`` (a highlight on a dark bead is surrounded
-        by the bead); label 0 disables this.
+        Output with the labels: illumination-corrected log brightness ``w - f`` (0 outside).
+    context : (3,) int64
+        ``[label, w_min, distance]``: a pixel the table calls neither but with ``w - f`` at
+        least ``w_min`` (fixed-point bins, as the third field plus its offset) becomes
+        ``label`` when at least three of the four pixels ``distance`` px away (left, right,
+        up, down) are ``label`` (a highlight on a dark bead is surrounded by the bead);
+        label 0 disables this.
 
     Returns
     -------
     int
-        Number of tube-frame pixels that fell outside the image (labelled 0).
+        Number of tube-frame pixels that fell outside the image (labelled 0), or -1 (nothing
+        done) when ``lut`` is not of the size above.
+
+    Notes
+    -----
+    A tube row is walked in runs of pixels that sample one image row at consecutive image
+    columns (the whole cell of a level tube), classified with no per-pixel coordinate work;
+    a steeply tilted row (runs shorter than ``RUN_MIN``) maps each pixel on its own. Both
+    give the same labels.
     """
+    if lut.shape[0] != N_U * N_U * N_W:
+        return -1
     n_rows = row_cell.shape[0]
     n_cols = col_cell.shape[0]
-    h = rgb.shape[0]
-    w = rgb.shape[1]
+    n_cells = row_counts.shape[1]
+    h = img.shape[0]
+    w = img.shape[1]
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
-    w_scale = frame[6]
-    off1, off2, off3 = offsets[0], offsets[1], offsets[2]
+    fix_w = frame[6] * (1 << FIX_BITS)
+    w_lo = frame[7]
     inv_cols = 1.0 / n_cols
-    ctx_label = int(context[0])
-    ctx_w = context[1]
-    ctx_d = int(context[2])
+    o1, o2, o3 = offsets[0], offsets[1], offsets[2]
+    ctx_label = context[0]
+    runs = abs(ay) * RUN_MIN <= 1.0 and (1.0 - ax) * RUN_MIN <= 1.0
+    n_blocks = min(n_rows, 64)
     outside = 0
-    for i in prange(n_rows):
-        q = (i + 0.5) / n_rows - 0.5
-        c0 = poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))
-        c1 = poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))
-        c2 = poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))
-        c3 = poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))
-        bx = ox + (i + 0.5) * cx + 0.5 * ax
-        by = oy + (i + 0.5) * cy + 0.5 * ay
-        counts = row_counts[i]
+    for blk in prange(n_blocks):
+        shift = np.empty(n_cols, dtype=np.int64)
+        stops = np.empty(n_cells, dtype=np.int64)
+        for j in range(n_cols):
+            stops[col_cell[j]] = j + 1
         miss = 0
-        y_last = by + (n_cols - 1) * ay
-        x_last = bx + (n_cols - 1) * ax
-        # the coordinates are monotonic in j: when both ends of the tube row fall on one image
-        # row and inside the image, every pixel does (no per-pixel row or bounds work)
-        if (not write_labels and by >= 0.0 and y_last >= 0.0 and bx >= 0.0 and x_last >= 0.0
-                and int(by) == int(y_last) and int(by) < h and int(bx) < w
-                and int(x_last) < w):
-            row = int(by)
-            n_a = 0
-            n_b = 0
-            cell = col_cell[0]
+        for i in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
+            q = (i + 0.5) / n_rows - 0.5
+            # the field along this row in fixed-point w bins, + 0.5 to round
+            c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
+            c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
+            c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
+            c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
             for j in range(n_cols):
-                if col_cell[j] != cell:
-                    counts[cell, 0] += n_a
-                    counts[cell, 1] += n_b
-                    n_a = 0
-                    n_b = 0
-                    cell = col_cell[j]
-                col = int(bx + j * ax)
-                r = rgb[row, col, 0]
-                g = rgb[row, col, 1]
-                b = rgb[row, col, 2]
-                if r < sat and g < sat and b < sat:
-                    p = (j + 0.5) * inv_cols - 0.5
-                    shift = c0 + p * (c1 + p * (c2 + p * c3))
-                    label = _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
-                    if label == 0 and ctx_label > 0:
-                        label = _context_label(rgb, row, col, r, g, b, tabs, lut, off1, off2,
-                                               off3, shift, w_scale, sat, ctx_label, ctx_w,
-                                               ctx_d)
-                    n_a += label == 1
-                    n_b += label == 2
-            counts[cell, 0] += n_a
-            counts[cell, 1] += n_b
-        else:
-            for j in range(n_cols):
+                p = (j + 0.5) * inv_cols - 0.5
+                # rounded by truncating a positive number (vectorises)
+                shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
+            bx = ox + (i + 0.5) * cx + 0.5 * ax
+            by = oy + (i + 0.5) * cy + 0.5 * ay
+            counts = row_counts[i]
+            j = 0
+            while j < n_cols:
                 # floor() of a non-negative coordinate is its truncation; negative is outside
                 yf = by + j * ay
                 xf = bx + j * ax
-                label = 0
-                if yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w:
-                    row = int(yf)
-                    col = int(xf)
-                    r = rgb[row, col, 0]
-                    g = rgb[row, col, 1]
-                    b = rgb[row, col, 2]
-                    p = (j + 0.5) * inv_cols - 0.5
-                    shift = c0 + p * (c1 + p * (c2 + p * c3))
-                    if r < sat and g < sat and b < sat:
-                        label = _lut_label(tabs, lut, r, g, b, off1, off2, off3, shift, w_scale)
-                        if label == 0 and ctx_label > 0:
-                            label = _context_label(rgb, row, col, r, g, b, tabs, lut, off1,
-                                                   off2, off3, shift, w_scale, sat, ctx_label,
-                                                   ctx_w, ctx_d)
-                    if write_labels:
-                        brightness[i, j] = ((tabs[r, 3] + tabs[g, 3] + tabs[b, 3]) * (1.0 / 3.0)
-                                            - shift)
-                else:
+                if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
                     miss += 1
-                if label > 0:
-                    counts[col_cell[j], label - 1] += 1
-                if write_labels:
-                    labels[i, j] = label
+                    if write_labels:
+                        labels[i, j] = 0
+                        brightness[i, j] = 0.0
+                    j += 1
+                    continue
+                row = int(yf)
+                col = int(xf)
+                cell = col_cell[j]
+                k = 1
+                if runs:
+                    k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stops[cell])
+                if write_labels or ctx_label > 0:
+                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2,
+                                          o3, context, labels, write_labels, brightness,
+                                          fix_w, w_lo)
+                else:
+                    n_a, n_b = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3)
+                counts[cell, 0] += n_a
+                counts[cell, 1] += n_b
+                j += k
         outside += miss
     return outside
 

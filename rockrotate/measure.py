@@ -189,7 +189,8 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str) -> _Sample:
 
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
-                        grid=(1, 1), labels: bool = False, brightness: bool = False):
+                        grid=(1, 1), labels: bool = False, brightness: bool = False,
+                        order: str = "rgb"):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -204,6 +205,8 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         Also return the tube-frame label image.
     brightness : bool
         Also return (after the labels) the illumination-corrected log brightness image.
+    order : {"rgb", "bgr"}
+        Channel order of ``rgb`` (``"bgr"``: OpenCV's, classified without a channel swap).
 
     Returns
     -------
@@ -215,19 +218,24 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     rows, cols = grid
     row_cell, col_cell = cell_index(tube.shape, grid)
     lut, axes = lookup_table(model)
-    tabs, offsets = _index_tables(8 if rgb.dtype == np.uint8 else 16, tuple(axes))
+    packed, offsets, fix_w = _packed_tables(8 if rgb.dtype == np.uint8 else 16, tuple(axes),
+                                            order)
     o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
-    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3]])
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3], axes[2]])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
     out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
     bright = np.zeros(tube.shape if labels else (1, 1), dtype=np.float32)
-    context = np.zeros(3)
+    context = np.zeros(3, dtype=np.int64)
     if model.dark_floor is not None:
         # same-hue pair (e.g. black and white): highlights on the dark beads by context
-        context = np.array([float(model.dark_floor[0]), float(model.dark_floor[2]),
-                            float(model.context_px or CONTEXT_PX)])
-    classify_tube(rgb, tabs, frame, poly_matrix(coef), lut, offsets, int(np.iinfo(rgb.dtype).max),
-                  row_cell, col_cell, row_counts, out, labels, bright, context)
+        context = np.array([int(model.dark_floor[0]),
+                            int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
+                            int(model.context_px or CONTEXT_PX)], dtype=np.int64)
+    status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
+                           row_cell, col_cell, row_counts, out, labels, bright, context)
+    if status < 0:
+        raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
+                              f"classification kernel")
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     counts = np.add.reduceat(row_counts, edges, axis=0)
     if brightness:
@@ -235,17 +243,53 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     return counts[..., 0], counts[..., 1], (out if labels else None)
 
 
-@functools.lru_cache(maxsize=4)
-def _index_tables(bits: int, axes: tuple):
-    """Per raw value, the scaled log terms the kernel adds into LUT indices."""
+def _flat_lut(lut: NDArray[np.uint8]) -> NDArray[np.int32]:
+    """The LUT as the kernel reads it: flat int32 (gathered loads), cached per table."""
+    key = id(lut)
+    hit = _FLAT_LUTS.get(key)
+    if hit is None or hit[0] is not lut:
+        hit = (lut, np.ascontiguousarray(lut, dtype=np.int32).ravel())
+        if len(_FLAT_LUTS) >= 8:
+            _FLAT_LUTS.clear()
+        _FLAT_LUTS[key] = hit
+    return hit[1]
+
+
+_FLAT_LUTS: dict = {}
+
+
+@functools.lru_cache(maxsize=8)
+def _packed_tables(bits: int, axes: tuple, order: str = "rgb"):
+    """Per raw value of each image channel, the packed fixed-point LUT-coordinate terms of
+    ``kernels.classify_tube`` (rows in the image's channel ``order``), the field offsets
+    and the fixed-point w bins per unit of w."""
+    from .kernels import FIELD_BITS, FIX_BITS, SAT_FLAG
+
     ltab = log_table(bits)
     u_lo, u_scale, w_lo, w_scale = axes
-    tabs = np.ascontiguousarray(np.stack([ltab * (u_scale / math.sqrt(2)),
-                                          ltab * (u_scale / math.sqrt(6)),
-                                          ltab * (w_scale / 3.0), ltab], axis=1))
-    offsets = np.array([-u_lo * u_scale, -u_lo * u_scale, -w_lo * w_scale])
-    tabs.setflags(write=False)
-    return tabs, offsets
+    one = float(1 << FIX_BITS)
+    t0 = ltab * (u_scale / math.sqrt(2) * one)
+    t1 = ltab * (u_scale / math.sqrt(6) * one)
+    t2 = np.rint(ltab * (w_scale / 3.0 * one)).astype(np.int64)
+    zero = np.zeros_like(t2)
+    # (u1, u2, w) terms of a red, green and blue value: u1 = (l_r - l_g) / sqrt 2,
+    # u2 = (l_r + l_g - 2 l_b) / sqrt 6, w = (l_r + l_g + l_b) / 3, in bins; rounded so that
+    # a grey pixel's u1 and u2 stay exactly 0 (on a bin edge, as in floating point)
+    r0, r1 = np.rint(t0), np.rint(t1)
+    terms = {"r": (r0, r1, t2), "g": (-r0, r1, t2), "b": (zero, -2.0 * r1, t2)}
+    bias = int(max(np.abs(np.asarray(v)).max() for f in terms.values() for v in f)) + 1
+    if 3 * 2 * bias >= 1 << FIELD_BITS:
+        raise RockrotateError(f"LUT axes {axes} overflow the {FIELD_BITS}-bit fields")
+    packed = np.zeros((3, 1 << bits), dtype=np.int64)
+    for row, channel in enumerate(order):
+        f1, f2, f3 = (np.asarray(v, dtype=np.int64) + bias for v in terms[channel])
+        packed[row] = (f1 << 2 * FIELD_BITS) | (f2 << FIELD_BITS) | f3
+    packed[:, -1] += SAT_FLAG   # a clipped value: the pixel is neither
+    offsets = np.array([int(round(-u_lo * u_scale * one)) - 3 * bias,
+                        int(round(-u_lo * u_scale * one)) - 3 * bias,
+                        int(round(-w_lo * w_scale * one)) - 3 * bias], dtype=np.int64)
+    packed.setflags(write=False)
+    return packed, offsets, w_scale * one
 
 
 def _lit_face_area(mask, w) -> tuple[float, int]:

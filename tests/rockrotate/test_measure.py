@@ -107,38 +107,9 @@ def test_overlay_marks_the_tube(painted, result):
     assert not np.array_equal(picture, painted.image)
 
 
-def test_classify_kernel_equals_its_python_version(painted, result):
-    # compiled = plain on a small tilted window of the photograph (exact: same arithmetic)
-    from rockrotate.grid import cell_index
-    from rockrotate.kernels import classify_tube
-    from rockrotate.measure import _index_tables
-    from rockrotate.segment import lookup_table, poly_matrix
-    from rockrotate.tube import TubeGeometry
-
-    sub = TubeGeometry(origin_xy=(150.3, 140.7), angle_deg=12.0, length_px=60, height_px=24)
-    lut, axes = lookup_table(result.model)
-    tabs, offsets = _index_tables(8, tuple(axes))
-    o, a, c = sub.origin_xy, sub.along_xy, sub.across_xy
-    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3]])
-    row_cell, col_cell = cell_index(sub.shape, (2, 3))
-    outs = []
-    for kernel in (classify_tube, classify_tube.py_func):
-        counts = np.zeros((24, 3, 2), np.int64)
-        labels = np.zeros(sub.shape, np.uint8)
-        bright = np.zeros(sub.shape, np.float32)
-        kernel(painted.image, tabs, frame, poly_matrix(np.asarray(result.illumination)), lut,
-               offsets, 255, row_cell, col_cell, counts, labels, True, bright, np.zeros(3))
-        outs.append((counts, labels, bright))
-    np.testing.assert_array_equal(outs[0][0], outs[1][0])
-    np.testing.assert_array_equal(outs[0][1], outs[1][1])
-    np.testing.assert_allclose(outs[0][2], outs[1][2], rtol=1e-6)
-    assert outs[0][1].any()
-
-
 def test_classify_row_fast_path_counts_like_the_general_path(painted, result):
-    # counting alone takes the one-image-row path for level rows inside the image; with the
-    # label image every pixel takes the general path: the counts must agree exactly, for a
-    # level, a nearly level and a partly outside tube
+    # counting alone and counting with the label image must agree exactly, for a level, a
+    # nearly level and a partly outside tube (kernel against its oracle: test_kernels.py)
     from rockrotate.measure import classify_tube_frame
     from rockrotate.tube import TubeGeometry
 

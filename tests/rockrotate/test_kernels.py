@@ -1,0 +1,209 @@
+"""classify_tube against a per-pixel NumPy oracle of its documented arithmetic.
+
+The kernel walks a tube row in runs of pixels that share an image row (a level or nearly
+level tube) and maps each pixel on its own when the tube is steep; both must give exactly the
+labels of the spec: tube pixel (i, j) samples image pixel ``floor(origin + (j + .5) along +
+(i + .5) across)``, its three packed channel entries are added, the fields (minus the
+illumination shift for w) floored to bins and clamped, and the LUT read. The oracle below
+does that per pixel, vectorised, with no runs.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from rockrotate.grid import cell_index
+from rockrotate.kernels import (FIELD_BITS, FIELD_MASK, FIX_BITS, ROUND_BIAS, SAT_FLAG,
+                                classify_tube)
+from rockrotate.measure import _packed_tables
+from rockrotate.segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO
+from rockrotate.tube import TubeGeometry
+
+AXES = (U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO))
+POLY = np.zeros((4, 4))
+POLY[0, 0], POLY[1, 0], POLY[0, 1], POLY[2, 0], POLY[1, 1] = -0.3, 0.4, -0.2, -0.5, 0.1
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A random photograph with bead-like patches (some channels clipped) and a LUT."""
+    rng = np.random.default_rng(7)
+    img = rng.integers(0, 256, (90, 130, 3)).astype(np.uint8)
+    img[rng.random((90, 130)) < 0.02] = 255     # clipped pixels are neither
+    # smooth patches so that the dark-bead context rule finds labelled neighbours
+    img[::2, ::2] = img[1::2, 1::2]
+    lut = rng.integers(0, 3, (N_U, N_U, N_W)).astype(np.uint8)
+    lut[:, :, : N_W // 3] = 0
+    return img, lut
+
+
+def _frame(tube):
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    return np.array([o[0], o[1], a[0], a[1], c[0], c[1], AXES[3], AXES[2]])
+
+
+def _oracle(img, lut, tube, grid, context):
+    """Labels and counts of every tube pixel, one pixel at a time (vectorised NumPy)."""
+    packed, offsets, fix_w = _packed_tables(8 if img.dtype == np.uint8 else 16, AXES)
+    n_rows, n_cols = tube.shape
+    ox, oy, ax, ay, cx, cy = _frame(tube)[:6]
+    i = np.arange(n_rows)[:, None].astype(float)
+    j = np.arange(n_cols)[None, :].astype(float)
+    bx = ox + (i + 0.5) * cx + 0.5 * ax
+    by = oy + (i + 0.5) * cy + 0.5 * ay
+    xf, yf = bx + j * ax, by + j * ay
+    inside = (yf >= 0) & (xf >= 0) & (np.trunc(yf) < img.shape[0]) & (np.trunc(xf) < img.shape[1])
+    row = np.where(inside, np.trunc(yf), 0).astype(np.int64)
+    col = np.where(inside, np.trunc(xf), 0).astype(np.int64)
+    q = (i + 0.5) / n_rows - 0.5
+    c = [(POLY[d, 0] + q * (POLY[d, 1] + q * (POLY[d, 2] + q * POLY[d, 3]))) * fix_w
+         for d in range(4)]
+    c[0] = c[0] + 0.5
+    p = (j + 0.5) * (1.0 / n_cols) - 0.5
+    shift = np.trunc(c[0] + p * (c[1] + p * (c[2] + p * c[3])) + ROUND_BIAS).astype(
+        np.int64) - ROUND_BIAS
+
+    def label_at(r, cc):
+        ok = (r >= 0) & (r < img.shape[0]) & (cc >= 0) & (cc < img.shape[1])
+        px = img[np.clip(r, 0, img.shape[0] - 1), np.clip(cc, 0, img.shape[1] - 1)]
+        acc = packed[0][px[..., 0]] + packed[1][px[..., 1]] + packed[2][px[..., 2]]
+        i1 = np.clip((((acc >> 2 * FIELD_BITS) & FIELD_MASK) + offsets[0]) >> FIX_BITS, 0,
+                     N_U - 1)
+        i2 = np.clip((((acc >> FIELD_BITS) & FIELD_MASK) + offsets[1]) >> FIX_BITS, 0, N_U - 1)
+        f3 = (acc & FIELD_MASK) + offsets[2] - shift
+        i3 = np.clip(f3 >> FIX_BITS, 0, N_W - 1)
+        return np.where(ok & (acc < SAT_FLAG), lut[i1, i2, i3], 0), acc, f3
+
+    labels, acc, f3 = label_at(row, col)
+    want, w_min, d = context
+    if want > 0:
+        hits = sum(label_at(row + dr, col + dc)[0] == want
+                   for dr, dc in ((0, -d), (0, d), (-d, 0), (d, 0)))
+        rule = (labels == 0) & (acc < SAT_FLAG) & (f3 >= w_min) & (hits >= 3)
+        labels = np.where(rule, want, labels)
+    labels = np.where(inside, labels, 0).astype(np.uint8)
+    row_cell, col_cell = cell_index(tube.shape, grid)
+    counts = np.zeros((*grid, 2), np.int64)
+    for k in (1, 2):
+        np.add.at(counts[..., k - 1], (np.broadcast_to(row_cell[:, None], labels.shape),
+                                       np.broadcast_to(col_cell[None, :], labels.shape)),
+                  labels == k)
+    brightness = np.where(inside, f3 / fix_w + AXES[2], 0.0)
+    return labels, counts, brightness, int((~inside).sum())
+
+
+def _kernel(kernel, img, lut, tube, grid, context, write_labels):
+    packed, offsets, _ = _packed_tables(8 if img.dtype == np.uint8 else 16, AXES)
+    row_cell, col_cell = cell_index(tube.shape, grid)
+    counts = np.zeros((tube.height_px, grid[1], 2), np.int64)
+    shape = tube.shape if write_labels else (1, 1)
+    labels = np.zeros(shape, np.uint8)
+    bright = np.zeros(shape, np.float32)
+    outside = kernel(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(), offsets,
+                     row_cell, col_cell, counts, labels, write_labels, bright,
+                     np.asarray(context, np.int64))
+    edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
+    return labels, np.add.reduceat(counts, edges, axis=0), bright, outside
+
+
+TUBES = {
+    "level": TubeGeometry(origin_xy=(10.0, 12.0), angle_deg=0.0, length_px=100, height_px=60),
+    "level, sub-pixel origin": TubeGeometry(origin_xy=(10.4, 12.7), angle_deg=0.0,
+                                            length_px=100, height_px=60),
+    "tilted 0.05 deg": TubeGeometry(origin_xy=(10.3, 12.2), angle_deg=0.05, length_px=110,
+                                    height_px=60),
+    "tilted 0.9 deg": TubeGeometry(origin_xy=(10.3, 12.2), angle_deg=-0.9, length_px=110,
+                                   height_px=60),
+    "tilted 12 deg": TubeGeometry(origin_xy=(15.3, 40.7), angle_deg=12.0, length_px=90,
+                                  height_px=40),
+    "tilted -35 deg": TubeGeometry(origin_xy=(20.5, 5.5), angle_deg=-35.0, length_px=80,
+                                   height_px=30),
+    "partly outside": TubeGeometry(origin_xy=(70.5, 50.2), angle_deg=0.02, length_px=100,
+                                   height_px=60),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TUBES))
+@pytest.mark.parametrize("context", [(0, 0, 3), (2, 40 << FIX_BITS, 2)])
+def test_kernel_labels_and_counts_equal_the_per_pixel_oracle(scene, name, context):
+    img, lut = scene
+    tube = TUBES[name]
+    grid = (3, 4)
+    want_labels, want_counts, want_bright, want_out = _oracle(img, lut, tube, grid, context)
+    assert want_counts.sum() > 100
+    # counting alone (the run path of a nearly level tube) and with the label image
+    for write in (False, True):
+        labels, counts, bright, outside = _kernel(classify_tube, img, lut, tube, grid, context,
+                                                  write)
+        np.testing.assert_array_equal(counts, want_counts)
+        assert outside == want_out
+        if write:
+            np.testing.assert_array_equal(labels, want_labels)
+            np.testing.assert_allclose(bright, want_bright, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["tilted 0.05 deg", "tilted 12 deg"])
+def test_kernel_equals_its_python_version(scene, name):
+    img, lut = scene
+    tube = TUBES[name]
+    sub = TubeGeometry(origin_xy=tube.origin_xy, angle_deg=tube.angle_deg, length_px=40,
+                       height_px=12)
+    context = (2, 40 << FIX_BITS, 2)
+    fast = _kernel(classify_tube, img, lut, sub, (2, 3), context, True)
+    plain = _kernel(classify_tube.py_func, img, lut, sub, (2, 3), context, True)
+    for a, b in zip(fast[:2], plain[:2]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sixteen_bit_tables_give_the_eight_bit_labels_at_full_scale(scene):
+    # v * 257 is the same sRGB value in 16 bits: same bins to within the fixed-point
+    # rounding of the table terms (3 terms of <= 2**-(FIX_BITS+1) bin: a boundary pixel may
+    # move), and the oracle agrees exactly with the kernel in 16 bits too
+    img, lut = scene
+    deep = img.astype(np.uint16) * 257
+    tube = TUBES["tilted 0.05 deg"]
+    labels, counts, _, _ = _kernel(classify_tube, deep, lut, tube, (3, 4), (0, 0, 3), True)
+    want, want_counts, _, _ = _oracle(deep, lut, tube, (3, 4), (0, 0, 3))
+    np.testing.assert_array_equal(labels, want)
+    np.testing.assert_array_equal(counts, want_counts)
+    eight = _oracle(img, lut, tube, (3, 4), (0, 0, 3))[0]
+    assert np.mean(labels != eight) <= 0.01
+
+
+def test_wrong_lut_size_is_refused(scene):
+    img, lut = scene
+    tube = TUBES["level"]
+    packed, offsets, _ = _packed_tables(8, AXES)
+    row_cell, col_cell = cell_index(tube.shape, (1, 1))
+    status = classify_tube(img, packed, _frame(tube), POLY, np.zeros(10, np.int32), offsets,
+                           row_cell, col_cell, np.zeros((60, 1, 2), np.int64),
+                           np.zeros((1, 1), np.uint8), False, np.zeros((1, 1), np.float32),
+                           np.zeros(3, np.int64))
+    assert status == -1
+
+
+def test_packed_fields_reproduce_the_float_log_coordinates():
+    # the fixed-point sum of the three entries is the float coordinate to within the
+    # rounding of its terms: |error| <= 2 / 2**FIX_BITS bins (u2: 1/2 + 1/2 + 2 x 1/2), and a
+    # grey pixel (r = g = b) has u1 = u2 = 0 exactly, on a bin edge as in floating point
+    from rockrotate.segment import log_table
+
+    packed, offsets, fix_w = _packed_tables(8, AXES)
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(0, 255, (2000, 3))
+    acc = packed[0][rgb[:, 0]] + packed[1][rgb[:, 1]] + packed[2][rgb[:, 2]]
+    l = log_table(8)[rgb]
+    u1 = (l[:, 0] - l[:, 1]) / math.sqrt(2)
+    u2 = (l[:, 0] + l[:, 1] - 2 * l[:, 2]) / math.sqrt(6)
+    w = l.mean(axis=1)
+    one = 1 << FIX_BITS
+    got = [(((acc >> 2 * FIELD_BITS) & FIELD_MASK) + offsets[0]) / one,
+           (((acc >> FIELD_BITS) & FIELD_MASK) + offsets[1]) / one,
+           ((acc & FIELD_MASK) + offsets[2]) / one]
+    want = [(u1 - AXES[0]) * AXES[1], (u2 - AXES[0]) * AXES[1], (w - AXES[2]) * AXES[3]]
+    for g, e in zip(got, want):
+        assert np.abs(g - e).max() <= 2.0 / one + 1e-9
+    grey = np.arange(255)
+    acc = packed[0][grey] + packed[1][grey] + packed[2][grey]
+    assert np.all(((acc >> 2 * FIELD_BITS) & FIELD_MASK) + offsets[0] == -AXES[0] * AXES[1] * one)
+    assert np.all(((acc >> FIELD_BITS) & FIELD_MASK) + offsets[1] == -AXES[0] * AXES[1] * one)
