@@ -151,29 +151,31 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
                     k = 0 if inside_interior(r, c, interior) else 3
                     factor, spec, gain = 1.0, 0.0, 1.0
                 else:
-                    rad = radii[i]
-                    nx = (c + 0.5 - centres[i, 1]) / rad
-                    ny = (r + 0.5 - centres[i, 0]) / rad
-                    nz = -math.sqrt(max(0.0, 1.0 - nx * nx - ny * ny))
+                    inverse = 1.0 / radii[i]
+                    nx = (c + 0.5 - centres[i, 1]) * inverse
+                    ny = (r + 0.5 - centres[i, 0]) * inverse
+                    # The z-buffer holds depth - sqrt(r^2 - rho^2): nz = -sqrt(...) / r.
+                    nz = (zbuffer[r, c] - depths[i]) * inverse
                     factor, spec = shade(nx, ny, nz, light, half, ambient, diffuse, specular,
                                          shininess, cutoff)
                     k = labels[i]
                     gain = gains[i]
-                if finished:
-                    light_gain = falloff_gain(r, c, rows, cols, norm, falloff)
-                    pixel_hash = np.uint64(0)
-                    if sigma > 0.0:
-                        pixel_hash = np.uint64(splitmix64(seed_hash ^ np.uint64(r * cols + c)))
+                if not finished:
+                    for ch in range(3):
+                        image[r, c, ch] = np.float32(gain * (colours[k, ch] * factor
+                                                             + 255.0 * spec))
+                    continue
+                # finish()'s arithmetic on the float32 shading, exactly.
+                light_gain = falloff_gain(r, c, rows, cols, norm, falloff)
+                pixel_hash = np.uint64(0)
+                if sigma > 0.0:
+                    pixel_hash = np.uint64(splitmix64(seed_hash ^ np.uint64(r * cols + c)))
                 for ch in range(3):
                     value = np.float32(gain * (colours[k, ch] * factor + 255.0 * spec))
-                    if not finished:
-                        image[r, c, ch] = value
-                        continue
-                    # finish()'s arithmetic on the float32 shading, exactly.
-                    out = value * light_gain
+                    value = value * light_gain
                     if sigma > 0.0:
-                        out += sigma * noise_sample(pixel_hash, ch)
-                    image[r, c, ch] = to_uint8(out)
+                        value += sigma * noise_sample(pixel_hash, ch)
+                    image[r, c, ch] = to_uint8(value)
     return 0
 
 
