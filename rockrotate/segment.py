@@ -30,7 +30,8 @@ fitting one gain per channel (which absorbs a white-balance cast).
 
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
-(:mod:`rockrotate.kernels`).
+(:mod:`rockrotate.kernels`). The fit runs on a few thousand tube pixels, binned for EM; its
+kernels (EM, k-means++ start, binning, illumination field) are :mod:`rockrotate.gmm`.
 """
 from __future__ import annotations
 
@@ -146,8 +147,7 @@ class ColourModel:
     dark_floor : (int, float, float) or None
         Hues too alike (e.g. black and white): ``(label, floor, core_w)`` of the darker
         colour; pixels between its floor (minimum-error threshold against the shadow below)
-        and ``core_w`` (its core's brightness plus two standard deviations, at most half way
-        to the lighter core) are that colour.
+        and its core brightness are that colour.
     context_px : int or None
         Probe distance [px] of the rule that gives a highlight on a dark bead to the bead
         (about half a small bead's radius, from the bead sizes); None: the default.
@@ -329,7 +329,7 @@ def _core_rule(model: ColourModel):
 # --------------------------------------------------------------------------- mixture fitting
 def _log_resp(x, means, covs, weights):
     """Log responsibilities (N, K) and the mean log-likelihood of the samples."""
-    from .kernels import gmm_log_resp
+    from .gmm import gmm_log_resp
 
     x = np.ascontiguousarray(x, dtype=np.float64)
     dim = x.shape[1]
@@ -347,61 +347,50 @@ _REG = np.diag([2e-3, 2e-3, 2e-3])   # covariance floor [log units^2]: quantisat
 
 def _em(x, counts, means, covs, weights, n_iter, tol=1e-5):
     """Weighted EM on points ``x`` (N, 3) with multiplicities ``counts`` (N,) (Numba)."""
-    from .kernels import gmm_em
+    from .gmm import gmm_em
 
     means = np.ascontiguousarray(means, dtype=np.float64).copy()
     covs = np.ascontiguousarray(covs, dtype=np.float64).copy()
     weights = np.ascontiguousarray(weights, dtype=np.float64).copy()
-    gmm_em(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(counts, np.float64),
-           means, covs, weights, np.diag(_REG).copy(), int(n_iter), float(tol))
+    if gmm_em(np.ascontiguousarray(x, dtype=np.float64),
+              np.ascontiguousarray(counts, np.float64), means, covs, weights,
+              np.diag(_REG).copy(), int(n_iter), float(tol)) < 0:
+        raise RockrotateError("colour model: the mixture fit lost a positive definite "
+                              "covariance")
     return means, covs, weights
 
 
 def _kmeans_pp(x, counts, k, rng):
-    p = counts / counts.sum()
-    centres = [x[rng.choice(x.shape[0], p=p)]]
-    d2 = ((x - centres[0]) ** 2).sum(axis=1)
-    for _ in range(1, k):
-        prob = d2 * counts
-        prob = prob / prob.sum() if prob.sum() > 0 else p
-        centres.append(x[rng.choice(x.shape[0], p=prob)])
-        d2 = np.minimum(d2, ((x - centres[-1]) ** 2).sum(axis=1))
-    centres = np.array(centres)
-    for _ in range(10):  # a few weighted Lloyd steps
-        lab = np.argmin(((x[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
-        for j in range(k):
-            m = lab == j
-            if np.any(m):
-                centres[j] = (x[m] * counts[m, None]).sum(axis=0) / counts[m].sum()
-    lab = np.argmin(((x[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
-    covs, weights = [], []
-    for j in range(k):
-        m = lab == j
-        if counts[m].sum() > 3:
-            d = x[m] - centres[j]
-            covs.append((d * counts[m, None]).T @ d / counts[m].sum() + _REG)
-        else:
-            covs.append(np.eye(3) * 0.05)
-        weights.append(max(counts[m].sum(), 1e-3))
-    weights = np.array(weights)
-    return centres, np.array(covs), weights / weights.sum()
+    """k-means++ start (weighted, 10 Lloyd steps): means (k, 3), covariances, weights."""
+    from .gmm import kmeans_init
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    centres, covs, weights = np.empty((k, 3)), np.empty((k, 3, 3)), np.empty(k)
+    kmeans_init(x, np.ascontiguousarray(counts, np.float64), rng.random(k), np.diag(_REG).copy(),
+                10, centres, covs, weights)
+    return centres, covs, weights
 
 
-_EM_BIN = (0.2, 0.2, 0.1)   # bin size of the points the mixture is fitted to (u1, u2, w)
+_EM_BIN = (0.25, 0.25, 0.15)   # bin size of the points the mixture is fitted to (u1, u2, w)
 
 
 def _binned(x):
     """Collapse points onto a grid of ``_EM_BIN`` cells: bin means (B, 3) and counts (B,).
 
-    The cells are finer than any component (the covariance floor alone is 0.045 wide), so the
-    fit sees the same distribution from far fewer points.
+    The fit sees the same distribution from far fewer points (a bin's mean, not its centre,
+    stands for its points, so a tight grey cloud stays tight).
     """
-    idx = np.floor(x / np.asarray(_EM_BIN)).astype(np.int64)
-    idx -= idx.min(axis=0)
-    span = idx.max(axis=0) + 1
-    key = (idx[:, 0] * span[1] + idx[:, 1]) * span[2] + idx[:, 2]
-    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    sums = np.stack([np.bincount(inverse, weights=x[:, d], minlength=uniq.size)
+    from .gmm import bin_points
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    means, counts = np.empty_like(x), np.empty(x.shape[0])
+    m = bin_points(x, np.asarray(_EM_BIN, dtype=np.float64), 1 << 22, means, counts)
+    if m >= 0:
+        return means[:m], counts[:m]
+    idx = np.floor(x / np.asarray(_EM_BIN)).astype(np.int64)     # a very wide spread
+    _, inverse, counts = np.unique(idx, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    sums = np.stack([np.bincount(inverse, weights=x[:, d], minlength=counts.size)
                      for d in range(3)], axis=1)
     return sums / counts[:, None], counts.astype(np.float64)
 
@@ -453,39 +442,65 @@ class _Sample:
     coef: NDArray       # (T,) current illumination field
 
 
-def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COMPONENTS,
-                 rounds: int = 3):
+def _corrected(feat, design, coef) -> NDArray:
+    """Features with the illumination field taken off the log brightness."""
+    out = feat.copy()
+    out[:, 2] -= design @ coef
+    return out
+
+
+def _field(sample: _Sample, means, covs, weights, *, fixed_constant: bool, rounds: int):
+    """Illumination field of one sample under a mixture: ``rounds`` of (responsibilities
+    under the current field, Huber-robust least squares), starting from ``sample.coef``."""
+    from .gmm import field_fit
+
+    coef = np.array(sample.coef, dtype=np.float64)
+    feat = np.ascontiguousarray(sample.feat[::FIELD_STRIDE])
+    design = np.ascontiguousarray(sample.design[::FIELD_STRIDE])
+    if field_fit(feat, design, np.ascontiguousarray(means, dtype=np.float64),
+                 np.ascontiguousarray(covs, dtype=np.float64),
+                 np.ascontiguousarray(weights, dtype=np.float64), coef,
+                 1 if fixed_constant else 0, int(rounds), HUBER_STEPS, 1.5) == 0:
+        return coef
+    coef = np.array(sample.coef, dtype=np.float64)     # singular: the SVD path
+    for _ in range(rounds):
+        xs = _corrected(sample.feat, sample.design, coef)
+        log_r, _ = _log_resp(xs, means, covs, weights)
+        coef = _fit_field(sample.feat, sample.design, log_r, means, covs, fixed_constant)
+    return coef
+
+
+EM_ITERATIONS = (15, 5, 5, 10)     # EM iterations before each field round and after the last
+HUBER_STEPS = 2                    # Huber reweightings of one field fit
+FIELD_STRIDE = 2                   # the field is fitted to every FIELD_STRIDE-th sample
+
+
+def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COMPONENTS):
     """EM with illumination fields: mixture on binned corrected features, field on samples."""
     rng = np.random.default_rng(seed)
 
     def corrected(s):
-        return s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
+        return _corrected(s.feat, s.design, s.coef)
 
     x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
-    for round_ in range(rounds):
-        means, covs, weights = _em(x, counts, means, covs, weights,
-                                   n_iter=30 if round_ == 0 else 10)
+    for n_iter in EM_ITERATIONS[:-1]:
+        means, covs, weights = _em(x, counts, means, covs, weights, n_iter=n_iter)
         for s in samples:
-            log_r, _ = _log_resp(corrected(s), means, covs, weights)
             # the first image's field has no constant (the mixture's w is relative to it)
-            s.coef = _fit_field(s.feat, s.design, log_r, means, covs,
-                                fixed_constant=(s is samples[0]))
+            s.coef = _field(s, means, covs, weights, fixed_constant=(s is samples[0]),
+                            rounds=1)
         x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
-    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=20)
+    means, covs, weights = _em(x, counts, means, covs, weights, n_iter=EM_ITERATIONS[-1])
     return means, covs, weights
 
 
 def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
     """Illumination field (with its constant: exposure) of one image under a fixed model."""
     arr = model.arrays
-    coef = np.zeros(sample.design.shape[1])
-    for _ in range(rounds):
-        xs = sample.feat - np.c_[np.zeros((len(sample.feat), 2)), sample.design @ coef]
-        log_r, _ = _log_resp(xs, arr["means"], arr["covs"], arr["weights"])
-        coef = _fit_field(sample.feat, sample.design, log_r, arr["means"], arr["covs"],
-                          fixed_constant=False)
-    return coef
+    start = _Sample(feat=sample.feat, design=sample.design, coef=np.zeros(sample.design.shape[1]))
+    return _field(start, arr["means"], arr["covs"], arr["weights"], fixed_constant=False,
+                  rounds=rounds)
 
 
 # --------------------------------------------------------------------------- labelling
@@ -539,8 +554,16 @@ def _match_pinned(lit_1, lit_2, nominal_a, nominal_b) -> bool:
 
 
 def _chroma_distance(m1, c1, m2, c2) -> float:
-    d = m1[:2] - m2[:2]
-    return float(math.sqrt(d @ np.linalg.solve(c1[:2, :2] + c2[:2, :2], d)))
+    """Mahalanobis distance of two chromaticities under the sum of their covariances."""
+    d0, d1 = float(m1[0] - m2[0]), float(m1[1] - m2[1])
+    a, b, c = (float(c1[0][0] + c2[0][0]), float(c1[0][1] + c2[0][1]),
+               float(c1[1][1] + c2[1][1]))
+    return math.sqrt(max(c * d0 * d0 - 2.0 * b * d0 * d1 + a * d1 * d1, 0.0) / (a * c - b * b))
+
+
+def _quad_form_2(d, m) -> NDArray:
+    """``d_n' m d_n`` for rows ``d`` (N, 2) and a symmetric (2, 2) ``m``."""
+    return m[0, 0] * d[:, 0] ** 2 + 2.0 * m[0, 1] * d[:, 0] * d[:, 1] + m[1, 1] * d[:, 1] ** 2
 
 
 def _colour_clusters(means, covs, members=None) -> list[list[int]]:
@@ -587,7 +610,8 @@ def _label_components(means, covs, weights, colors, x=None):
     """
     # bead colours are tight in chromaticity (one albedo); broad components are mixtures of
     # edges, glare or shadow and never a core
-    spread = np.array([math.sqrt(np.linalg.eigvalsh(c[:2, :2]).max()) for c in covs])
+    a, b, c = covs[:, 0, 0], covs[:, 0, 1], covs[:, 1, 1]   # largest eigenvalue of each 2x2
+    spread = np.sqrt(0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b))
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
@@ -663,10 +687,7 @@ def _label_components(means, covs, weights, colors, x=None):
         below = x[x[:, 2] < 0.5 * (wd + wb), 2]
         t = _minimum_error_threshold(below, wd - 3.0, wd + 0.5 * SHADE_RANGE)
         if t is not None and t < wd:
-            # up to two standard deviations above the core: the brighter half of the dark
-            # beads' lit faces, which a broad grey component (highlights, blends) claims
-            top = min(wd + 2.0 * math.sqrt(covs[kd][2, 2]), 0.5 * (wd + wb))
-            dark = (int(classes[kd]), float(t), float(top))
+            dark = (int(classes[kd]), float(t), float(wd))
     core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)
@@ -686,7 +707,8 @@ def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
     J. Kittler and J. Illingworth, Pattern Recognition 19, 41 (1986).
     """
     edges = np.arange(lo, hi + step, step)
-    hist, _ = np.histogram(values, bins=edges)
+    idx = np.floor((values - lo) / step).astype(np.int64)   # numpy.histogram's bins
+    hist = np.bincount(idx[(idx >= 0) & (idx < edges.size - 1)], minlength=edges.size - 1)
     if hist.sum() < 50:
         return None
     h = hist.astype(np.float64)
@@ -744,8 +766,7 @@ def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
     pooled = np.linalg.inv(0.5 * (covs[k1, :2, :2] + covs[k2, :2, :2]))
     d1 = x[:, :2] - means[k1, :2]
     d2 = x[:, :2] - means[k2, :2]
-    near_1 = (np.einsum("ni,ij,nj->n", d1, pooled, d1)
-              <= np.einsum("ni,ij,nj->n", d2, pooled, d2))
+    near_1 = _quad_form_2(d1, pooled) <= _quad_form_2(d2, pooled)
     side = np.where(near_1, classes[k1], classes[k2])
     floors = []
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
@@ -760,8 +781,7 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
     """Fit a model to tube-region samples of one or more images (A/B not yet by size)."""
     nominal = parse_colors(colors)
     means, covs, weights = _fit_mixture(samples, seed=seed)
-    x = np.concatenate([s.feat - np.c_[np.zeros((len(s.feat), 2)), s.design @ s.coef]
-                        for s in samples])
+    x = np.concatenate([_corrected(s.feat, s.design, s.coef) for s in samples])
     classes, hex_a, hex_b, floors, cores, dark = _label_components(means, covs, weights,
                                                                    nominal, x)
     return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,

@@ -1,0 +1,444 @@
+"""Numba kernels of the colour-model fit (:mod:`rockrotate.segment`): a weighted Gaussian
+mixture by EM, its k-means++ start, binning of the sample, and the illumination field.
+
+Kernels take plain arrays, return status codes or counts, never raise, and keep ``.py_func``
+as the plain-Python version for tests. Every per-point loop goes through
+:func:`_component_scores` (one point's log densities under every component).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kernels import JIT
+
+__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@njit(**JIT)
+def _component_scores(x, i, means, precisions, log_norms, out):
+    """``out[k] = log_norms[k] - 0.5 (x_i - mu_k)' P_k (x_i - mu_k)`` for every component;
+    returns the largest."""
+    d = x.shape[1]
+    top = -1e300
+    for k in range(means.shape[0]):
+        pr = precisions[k]
+        if d == 3:   # the colour features: the quadratic form written out
+            d0 = x[i, 0] - means[k, 0]
+            d1 = x[i, 1] - means[k, 1]
+            d2 = x[i, 2] - means[k, 2]
+            m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
+                 + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
+        else:
+            m = 0.0
+            for a in range(d):
+                da = x[i, a] - means[k, a]
+                acc = 0.0
+                for b in range(d):
+                    acc += pr[a, b] * (x[i, b] - means[k, b])
+                m += da * acc
+        s = log_norms[k] - 0.5 * m
+        out[k] = s
+        if s > top:
+            top = s
+    return top
+
+
+@njit(**JIT)
+def _normalise(covs, weights, precisions, log_norms):
+    """Precisions and ``log weight - 0.5 log det(2 pi cov)`` of every component; returns 0,
+    or -1 if a covariance is not positive definite."""
+    d = covs.shape[1]
+    for k in range(covs.shape[0]):
+        sign, logdet = np.linalg.slogdet(covs[k])
+        if sign <= 0.0:
+            return -1
+        precisions[k] = np.linalg.inv(covs[k])
+        log_norms[k] = math.log(weights[k]) - 0.5 * (logdet + d * _LOG_2PI)
+    return 0
+
+
+@njit(**JIT)
+def gmm_log_resp(x, means, precisions, log_norms, log_r):
+    """Log responsibilities of a Gaussian mixture, in place; returns the mean log-likelihood.
+
+    x : (N, D) float64 points; means : (K, D); precisions : (K, D, D);
+    log_norms : (K,) ``log weight - 0.5 log det(2 pi cov)``; log_r : (N, K) output.
+    """
+    n = x.shape[0]
+    k_count = means.shape[0]
+    total = 0.0
+    for i in range(n):
+        top = _component_scores(x, i, means, precisions, log_norms, log_r[i])
+        acc = 0.0
+        for k in range(k_count):
+            acc += math.exp(log_r[i, k] - top)
+        ll = top + math.log(acc)
+        for k in range(k_count):
+            log_r[i, k] -= ll
+        total += ll
+    return total / max(n, 1)
+
+
+_NEGLIGIBLE = -36.0   # log of a responsibility share below which it is dropped (2e-16)
+
+
+@njit(**JIT)
+def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
+    """Weighted EM for a Gaussian mixture in 3-D, in place on ``means``, ``covs``, ``weights``.
+
+    x : (N, 3) points with multiplicities counts : (N,); reg : (3,) added to each
+    covariance diagonal. Responsibilities below 2e-16 of a point's largest are dropped.
+    Stops when the mean log-likelihood changes by less than ``tol``. Returns the number of
+    iterations run, or -1 if a covariance lost positive definiteness.
+    """
+    n = x.shape[0]
+    k_count = means.shape[0]
+    resp = np.empty(k_count)
+    precisions = np.empty((k_count, 3, 3))
+    log_norms = np.empty(k_count)
+    stats = np.empty((k_count, 10))    # sum r, sum r x (3), sum r x x' (upper triangle, 6)
+    prev = -1e300
+    it = 0
+    for it in range(1, n_iter + 1):
+        if _normalise(covs, weights, precisions, log_norms) < 0:
+            return -1
+        total = 0.0
+        count_total = 0.0
+        stats[:] = 0.0
+        for i in range(n):
+            top = _component_scores(x, i, means, precisions, log_norms, resp)
+            acc = 0.0
+            for k in range(k_count):
+                e = resp[k] - top
+                e = math.exp(e) if e > _NEGLIGIBLE else 0.0
+                resp[k] = e
+                acc += e
+            c = counts[i]
+            total += (top + math.log(acc)) * c
+            count_total += c
+            scale = c / acc
+            x0 = x[i, 0]
+            x1 = x[i, 1]
+            x2 = x[i, 2]
+            for k in range(k_count):
+                if resp[k] == 0.0:
+                    continue
+                r = resp[k] * scale
+                st = stats[k]
+                st[0] += r
+                st[1] += r * x0
+                st[2] += r * x1
+                st[3] += r * x2
+                st[4] += r * x0 * x0
+                st[5] += r * x0 * x1
+                st[6] += r * x0 * x2
+                st[7] += r * x1 * x1
+                st[8] += r * x1 * x2
+                st[9] += r * x2 * x2
+        wsum = 0.0
+        for k in range(k_count):
+            st = stats[k]
+            nk = st[0] + 1e-9
+            m0 = st[1] / nk
+            m1 = st[2] / nk
+            m2 = st[3] / nk
+            means[k, 0] = m0
+            means[k, 1] = m1
+            means[k, 2] = m2
+            covs[k, 0, 0] = st[4] / nk - m0 * m0 + reg[0]
+            covs[k, 0, 1] = covs[k, 1, 0] = st[5] / nk - m0 * m1
+            covs[k, 0, 2] = covs[k, 2, 0] = st[6] / nk - m0 * m2
+            covs[k, 1, 1] = st[7] / nk - m1 * m1 + reg[1]
+            covs[k, 1, 2] = covs[k, 2, 1] = st[8] / nk - m1 * m2
+            covs[k, 2, 2] = st[9] / nk - m2 * m2 + reg[2]
+            weights[k] = max(nk / count_total, 1e-4)
+            wsum += weights[k]
+        for k in range(k_count):
+            weights[k] /= wsum
+        mean_ll = total / count_total
+        if abs(mean_ll - prev) < tol:
+            break
+        prev = mean_ll
+    return it
+
+
+@njit(**JIT)
+def _nearest(x, i, centres):
+    best = 0
+    best_d = 1e300
+    for j in range(centres.shape[0]):
+        dd = 0.0
+        for a in range(x.shape[1]):
+            t = x[i, a] - centres[j, a]
+            dd += t * t
+        if dd < best_d:
+            best_d = dd
+            best = j
+    return best, best_d
+
+
+@njit(**JIT)
+def _draw(prob, u):
+    """Index drawn from unnormalised probabilities ``prob`` with the uniform number ``u``
+    (``numpy.random.Generator.choice``'s rule: the first index whose cumulative share
+    exceeds ``u``)."""
+    total = 0.0
+    for i in range(prob.shape[0]):
+        total += prob[i]
+    acc = 0.0
+    for i in range(prob.shape[0]):
+        acc += prob[i]
+        if acc / total > u:
+            return i
+    return prob.shape[0] - 1
+
+
+@njit(**JIT)
+def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
+    """k-means++ start of a mixture of ``K = uniforms.size`` components, in place.
+
+    Centres drawn with probability ``counts`` (first) and ``counts * squared distance to the
+    nearest centre`` (the rest), using the uniform numbers ``uniforms`` (K,); then
+    ``n_lloyd`` weighted Lloyd steps; covariances (plus ``reg`` on the diagonal) and weights
+    of the final clusters (a cluster of <= 3 points: ``0.05 I``). Returns 0.
+    """
+    n, d = x.shape
+    k_count = uniforms.shape[0]
+    prob = counts.copy()
+    centres[0] = x[_draw(prob, uniforms[0])]
+    d2 = np.empty(n)
+    for i in range(n):
+        t = 0.0
+        for a in range(d):
+            t += (x[i, a] - centres[0, a]) ** 2
+        d2[i] = t
+    for j in range(1, k_count):
+        total = 0.0
+        for i in range(n):
+            prob[i] = d2[i] * counts[i]
+            total += prob[i]
+        centres[j] = x[_draw(prob if total > 0 else counts, uniforms[j])]
+        for i in range(n):
+            t = 0.0
+            for a in range(d):
+                t += (x[i, a] - centres[j, a]) ** 2
+            d2[i] = min(d2[i], t)
+    label = np.empty(n, dtype=np.int64)
+    mass = np.empty(k_count)
+    sums = np.empty((k_count, d))
+    for step in range(n_lloyd + 1):
+        for i in range(n):
+            label[i] = _nearest(x, i, centres)[0]
+        if step == n_lloyd:
+            break
+        mass[:] = 0.0
+        sums[:] = 0.0
+        for i in range(n):
+            mass[label[i]] += counts[i]
+            for a in range(d):
+                sums[label[i], a] += counts[i] * x[i, a]
+        for j in range(k_count):
+            if mass[j] > 0:
+                for a in range(d):
+                    centres[j, a] = sums[j, a] / mass[j]
+    mass[:] = 0.0
+    covs[:] = 0.0
+    for i in range(n):
+        j = label[i]
+        mass[j] += counts[i]
+        for a in range(d):
+            for b in range(d):
+                covs[j, a, b] += counts[i] * (x[i, a] - centres[j, a]) * (x[i, b] - centres[j, b])
+    total = 0.0
+    for j in range(k_count):
+        if mass[j] > 3:
+            for a in range(d):
+                for b in range(d):
+                    covs[j, a, b] /= mass[j]
+                covs[j, a, a] += reg[a]
+        else:
+            covs[j] = 0.0
+            for a in range(d):
+                covs[j, a, a] = 0.05
+        weights[j] = max(mass[j], 1e-3)
+        total += weights[j]
+    for j in range(k_count):
+        weights[j] /= total
+    return 0
+
+
+@njit(**JIT)
+def bin_points(x, size, max_cells, means, counts):
+    """Collapse points ``x`` (N, 3) onto a grid of cells of ``size`` (3,): per occupied cell
+    the mean of its points into ``means`` (N, 3) and their number into ``counts`` (N,), cells
+    in lexicographic order of their grid index. Returns the number of cells, or -1 when the points span more
+    than ``max_cells`` grid cells (the caller bins another way)."""
+    n = x.shape[0]
+    lo = np.empty(3, dtype=np.int64)
+    span = np.empty(3, dtype=np.int64)
+    idx = np.empty((n, 3), dtype=np.int64)
+    for a in range(3):
+        mn = 1 << 62
+        mx = -(1 << 62)
+        for i in range(n):
+            v = int(math.floor(x[i, a] / size[a]))
+            idx[i, a] = v
+            mn = min(mn, v)
+            mx = max(mx, v)
+        lo[a] = mn
+        span[a] = mx - mn + 1
+    if n == 0 or span[0] * span[1] * span[2] > max_cells:
+        return -1
+    cell_of = np.full(span[0] * span[1] * span[2], -1, dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        key[i] = ((idx[i, 0] - lo[0]) * span[1] + idx[i, 1] - lo[1]) * span[2] + idx[i, 2] - lo[2]
+        cell_of[key[i]] = 0
+    m = 0
+    for c in range(cell_of.shape[0]):    # cells numbered in key order
+        if cell_of[c] == 0:
+            cell_of[c] = m
+            counts[m] = 0.0
+            means[m, 0] = 0.0
+            means[m, 1] = 0.0
+            means[m, 2] = 0.0
+            m += 1
+    for i in range(n):
+        c = cell_of[key[i]]
+        counts[c] += 1.0
+        for a in range(3):
+            means[c, a] += x[i, a]
+    for c in range(m):
+        for a in range(3):
+            means[c, a] /= counts[c]
+    return m
+
+
+@njit(**JIT)
+def _solve_spd(a, b, out):
+    """Solve ``a out = b`` for a symmetric positive definite (T, T) ``a`` by Cholesky, in
+    place on ``a``; returns 0, or -1 if ``a`` is not (numerically) positive definite."""
+    t = a.shape[0]
+    for j in range(t):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 1e-12 * max(abs(a[0, 0]), 1e-300):
+            return -1
+        a[j, j] = math.sqrt(s)
+        for i in range(j + 1, t):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / a[j, j]
+    for i in range(t):
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * out[k]
+        out[i] = s / a[i, i]
+    for i in range(t - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, t):
+            s -= a[k, i] * out[k]
+        out[i] = s / a[i, i]
+    return 0
+
+
+@njit(**JIT)
+def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, huber_steps,
+              huber_k):
+    """Illumination field of one image under a mixture, in place on ``coef`` (T,).
+
+    Each round computes the samples' responsibilities under the current field, then each
+    sample's target (its ``w`` minus its components' mean brightness, weighted by
+    responsibility over variance) and fits the design terms ``first_term:`` to it by
+    weighted least squares with ``huber_steps`` Huber reweightings at ``huber_k`` standard
+    deviations (terms before ``first_term`` stay 0: the first image's field has no
+    constant). feat : (N, 3); design : (N, T). Returns 0, or -1 if a covariance or the
+    normal equations are singular (``coef`` then holds the last good field).
+    """
+    n = feat.shape[0]
+    k_count = means.shape[0]
+    t_count = design.shape[1]
+    precisions = np.empty((k_count, 3, 3))
+    log_norms = np.empty(k_count)
+    if _normalise(covs, weights, precisions, log_norms) < 0:
+        return -1
+    inv_var = np.empty(k_count)
+    for k in range(k_count):
+        inv_var[k] = 1.0 / covs[k, 2, 2]
+    xs = np.empty((n, 3))
+    scores = np.empty(k_count)
+    weight = np.empty(n)
+    target = np.empty(n)
+    wr = np.empty(n)
+    m = t_count - first_term
+    n_pairs = m * (m + 1) // 2
+    outer = np.empty((n, n_pairs))     # the design's products, lower triangle, per sample
+    for i in range(n):
+        p = 0
+        for a in range(m):
+            for b in range(a + 1):
+                outer[i, p] = design[i, first_term + a] * design[i, first_term + b]
+                p += 1
+    packed = np.empty(n_pairs)
+    normal = np.empty((m, m))
+    rhs = np.empty(m)
+    sol = np.empty(m)
+    for _ in range(rounds):
+        for i in range(n):
+            shift = 0.0
+            for t in range(t_count):
+                shift += design[i, t] * coef[t]
+            xs[i, 0] = feat[i, 0]
+            xs[i, 1] = feat[i, 1]
+            xs[i, 2] = feat[i, 2] - shift
+        for i in range(n):
+            top = _component_scores(xs, i, means, precisions, log_norms, scores)
+            acc = 0.0
+            wi = 0.0
+            mi = 0.0
+            for k in range(k_count):
+                e = scores[k] - top
+                if e > _NEGLIGIBLE:
+                    e = math.exp(e)
+                    acc += e
+                    wi += e * inv_var[k]
+                    mi += e * means[k, 2] * inv_var[k]
+            weight[i] = wi / acc
+            target[i] = feat[i, 2] - mi / wi
+            wr[i] = weight[i]
+        for _ in range(huber_steps):
+            packed[:] = 0.0
+            rhs[:] = 0.0
+            for i in range(n):
+                w_i = wr[i]
+                for p in range(n_pairs):
+                    packed[p] += w_i * outer[i, p]
+                wt = w_i * target[i]
+                for a in range(m):
+                    rhs[a] += wt * design[i, first_term + a]
+            p = 0
+            for a in range(m):
+                for b in range(a + 1):
+                    normal[a, b] = packed[p]
+                    normal[b, a] = packed[p]
+                    p += 1
+            if _solve_spd(normal, rhs, sol) < 0:
+                return -1
+            for i in range(n):
+                fit = 0.0
+                for a in range(m):
+                    fit += design[i, first_term + a] * sol[a]
+                z = abs(target[i] - fit) * math.sqrt(weight[i])
+                wr[i] = weight[i] if z <= huber_k else weight[i] * huber_k / max(z, 1e-12)
+        for t in range(first_term):
+            coef[t] = 0.0
+        for a in range(m):
+            coef[first_term + a] = sol[a]
+    return 0

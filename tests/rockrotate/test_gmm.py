@@ -1,0 +1,126 @@
+"""Numba kernels of the colour-model fit (rockrotate.gmm): each against its plain-Python
+version and against a known answer."""
+import math
+
+import numpy as np
+import pytest
+
+from rockrotate import gmm
+
+REG = np.full(3, 2e-3)
+
+
+def _two_clouds(rng, n=3000):
+    """Points of a known two-component mixture in 3-D (weights 0.3 / 0.7)."""
+    means = np.array([[1.0, 0.5, -2.0], [-0.5, -1.0, -0.5]])
+    sd = np.array([[0.2, 0.1, 0.3], [0.1, 0.2, 0.15]])
+    pick = (rng.random(n) < 0.7).astype(int)
+    return means[pick] + rng.standard_normal((n, 3)) * sd[pick], means, sd
+
+
+def _start(x):
+    means = np.array([x.min(axis=0) * 0.5, x.max(axis=0) * 0.5])
+    covs = np.array([np.eye(3) * 0.5, np.eye(3) * 0.5])
+    return means, covs, np.array([0.5, 0.5])
+
+
+def test_em_recovers_a_known_mixture(rng):
+    # 3000 points: sampling error of a mean ~ sd / sqrt(n_k) <= 0.01, of a weight ~ 0.01
+    x, means, sd = _two_clouds(rng)
+    m, c, w = _start(x)
+    its = gmm.gmm_em(x, np.ones(len(x)), m, c, w, REG, 200, 1e-9)
+    assert 0 < its <= 200
+    order = np.argsort(w)
+    np.testing.assert_allclose(w[order], [0.3, 0.7], atol=0.03)
+    np.testing.assert_allclose(m[order], means, atol=0.03)
+    np.testing.assert_allclose(np.sqrt(np.diagonal(c[order], axis1=1, axis2=2)),
+                               np.sqrt(sd ** 2 + REG), rtol=0.1)
+
+
+def test_em_on_binned_points_is_em_on_the_points_with_multiplicities(rng):
+    x, _, _ = _two_clouds(rng, 500)
+    doubled = np.r_[x, x]
+    a = _start(x)
+    b = tuple(v.copy() for v in a)
+    gmm.gmm_em(x, np.full(len(x), 2.0), *a, REG, 15, 0.0)
+    gmm.gmm_em(doubled, np.ones(len(doubled)), *b, REG, 15, 0.0)
+    for u, v in zip(a, b):
+        np.testing.assert_allclose(u, v, rtol=1e-9, atol=1e-12)
+
+
+def test_kernels_equal_their_python_versions(rng):
+    x, _, _ = _two_clouds(rng, 200)
+    counts = rng.integers(1, 4, len(x)).astype(float)
+    jit, py = _start(x), _start(x)
+    assert gmm.gmm_em(x, counts, *jit, REG, 5, 0.0) == gmm.gmm_em.py_func(x, counts, *py, REG,
+                                                                             5, 0.0) == 5
+    for u, v in zip(jit, py):
+        np.testing.assert_allclose(u, v, rtol=1e-12, atol=1e-14)
+    m, c, w = jit
+    prec = np.linalg.inv(c)
+    norms = np.log(w) - 0.5 * (np.linalg.slogdet(c)[1] + 3 * math.log(2 * math.pi))
+    r1, r2 = np.empty((len(x), 2)), np.empty((len(x), 2))
+    assert gmm.gmm_log_resp(x, m, prec, norms, r1) == pytest.approx(
+        gmm.gmm_log_resp.py_func(x, m, prec, norms, r2), rel=1e-12)
+    np.testing.assert_allclose(r1, r2, atol=1e-12)
+    np.testing.assert_allclose(np.exp(r1).sum(axis=1), 1.0, rtol=1e-12)
+    u = rng.random(3)
+    outs = [(np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(3)) for _ in range(2)]
+    gmm.kmeans_init(x, counts, u, REG, 10, *outs[0])
+    gmm.kmeans_init.py_func(x, counts, u, REG, 10, *outs[1])
+    for a, b in zip(*outs):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+    assert outs[0][2].sum() == pytest.approx(1.0)
+
+
+def test_kmeans_draws_follow_numpys_choice_rule(rng):
+    # segment's start must stay the k-means++ of numpy's Generator.choice (reproducible
+    # models across the Python -> Numba move): the first index whose cumulative share > u
+    p = rng.random(50)
+    for u in rng.random(20):
+        expected = int(np.searchsorted(np.cumsum(p) / np.cumsum(p)[-1], u, side="right"))
+        assert gmm._draw(p, u) == expected
+
+
+def test_binning_keeps_every_point_and_each_cells_mean(rng):
+    x = rng.normal(0.0, 1.0, (5000, 3))
+    size = np.array([0.25, 0.25, 0.15])
+    means, counts = np.empty_like(x), np.empty(len(x))
+    m = gmm.bin_points(x, size, 1 << 22, means, counts)
+    assert counts[:m].sum() == len(x)
+    cells, inverse = np.unique(np.floor(x / size).astype(np.int64), axis=0, return_inverse=True)
+    assert m == len(cells)
+    inverse = inverse.ravel()
+    ref = np.stack([np.bincount(inverse, weights=x[:, d]) for d in range(3)], axis=1)
+    np.testing.assert_allclose(means[:m], ref / np.bincount(inverse)[:, None], rtol=1e-12)
+    np.testing.assert_array_equal(counts[:m], np.bincount(inverse))      # same (sorted) order
+    assert gmm.bin_points(x * 1e3, size, 1 << 22, means, counts) == -1    # too wide a span
+
+
+def test_field_fit_recovers_a_known_illumination_field(rng):
+    # Two bead colours at w = -2 and -0.5 (sd 0.03) under a field f = 0.3 p - 0.2 q^2 (the
+    # constant held at 0) at 4000 random points: a coefficient's standard error is about
+    # 0.03 / sqrt(4000) / 0.075 (the spread of p^2 over [-1/2, 1/2]) = 0.006; 0.02 is 3 of it.
+    n = 4000
+    pq = rng.random((n, 2)) - 0.5
+    terms = [(d, e) for d in range(3) for e in range(3) if d + e <= 2]
+    design = np.stack([pq[:, 0] ** d * pq[:, 1] ** e for d, e in terms], axis=1)
+    truth = np.zeros(len(terms))
+    truth[terms.index((1, 0))] = 0.3
+    truth[terms.index((0, 2))] = -0.2
+    lit = np.where(rng.random(n) < 0.5, -2.0, -0.5)
+    feat = np.c_[rng.normal(0, 0.05, (n, 2)), lit + rng.normal(0, 0.03, n) + design @ truth]
+    means = np.array([[0.0, 0.0, -2.0], [0.0, 0.0, -0.5]])
+    covs = np.array([np.diag([0.0025, 0.0025, 0.03 ** 2])] * 2)
+    weights = np.array([0.5, 0.5])
+    coef = np.zeros(len(terms))
+    assert gmm.field_fit(feat, design, means, covs, weights, coef, 1, 3, 2, 1.5) == 0
+    np.testing.assert_allclose(coef, truth, atol=0.02)
+    again = np.zeros(len(terms))
+    gmm.field_fit.py_func(feat, design, means, covs, weights, again, 1, 3, 2, 1.5)
+    np.testing.assert_allclose(again, coef, rtol=1e-10, atol=1e-12)
+    # a singular system (every sample on one column) is reported, not solved
+    flat = design.copy()
+    flat[:, 1:] = flat[:1, 1:]
+    assert gmm.field_fit(feat, flat, means, covs, weights, np.zeros(len(terms)), 0, 1, 1,
+                         1.5) == -1
