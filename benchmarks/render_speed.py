@@ -37,14 +37,18 @@ def _load() -> float:
 
 
 def _timed(fn, repeats: int) -> dict:
-    """Best and median wall time of ``fn()`` over ``repeats`` runs (after one warm-up) [ms]."""
+    """Best and median wall time and best CPU time (all threads) of ``fn()`` over ``repeats``
+    runs, after one warm-up [ms]. CPU time is the less load-sensitive figure: on an idle
+    2-core machine the wall time approaches CPU time / 2."""
     fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
-    return {"best_ms": 1e3 * min(times), "median_ms": 1e3 * float(np.median(times))}
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return {"best_ms": 1e3 * min(wall), "median_ms": 1e3 * float(np.median(wall)),
+            "cpu_ms": 1e3 * min(cpu)}
 
 
 def wall_scene(length: float, side: float, *, seed: int):
@@ -82,10 +86,15 @@ def speed_report(repeats: int, seed: int) -> dict:
     out = {"load_before": _load(), "cases": []}
     for name, (scene, camera) in cases.items():
         photo = render(**scene, camera=camera)
-        timing = _timed(lambda: render(**scene, camera=camera), repeats)
-        out["cases"].append({"case": name, "shape": list(photo.image.shape[:2]),
-                             "beads": int(scene["radii"].size), **timing,
-                             "photos_per_s": 1e3 / timing["best_ms"]})
+        for decode in (False, True):
+            # The JPEG file and the label image are what an experiment folder gets; decoding
+            # the JPEG back to an array (Photograph.image) is the reader's cost, shown apart.
+            timing = _timed(lambda: render(**scene, camera=camera).image if decode
+                            else render(**scene, camera=camera), repeats)
+            out["cases"].append({"case": name + (" + decode" if decode else ""),
+                                 "shape": list(photo.image.shape[:2]),
+                                 "beads": int(scene["radii"].size), **timing,
+                                 "photos_per_s": 1e3 / timing["best_ms"]})
     out["load_after"] = _load()
     return out
 
@@ -158,12 +167,12 @@ def resolution_report(px_per_mm, qualities, *, rocks: int, noise: float) -> dict
 def _print_speed(report: dict) -> None:
     print(f"Renderer speed (load {report['load_before']:.2f} before, "
           f"{report['load_after']:.2f} after)")
-    print(f"  {'case':34s} {'image':>10s} {'beads':>6s} {'best ms':>8s} {'median ms':>10s} "
-          f"{'photos/s':>9s}")
+    print(f"  {'case':43s} {'image':>10s} {'beads':>6s} {'best ms':>8s} {'median ms':>10s} "
+          f"{'CPU ms':>7s} {'photos/s':>9s}")
     for row in report["cases"]:
         shape = "x".join(str(v) for v in row["shape"][::-1])
-        print(f"  {row['case']:34s} {shape:>10s} {row['beads']:6d} {row['best_ms']:8.1f} "
-              f"{row['median_ms']:10.1f} {row['photos_per_s']:9.1f}")
+        print(f"  {row['case']:43s} {shape:>10s} {row['beads']:6d} {row['best_ms']:8.1f} "
+              f"{row['median_ms']:10.1f} {row['cpu_ms']:7.1f} {row['photos_per_s']:9.1f}")
     print("  target (issue 5): >= 10 photographs of 1600x500 px per second (<= 100 ms)")
 
 
