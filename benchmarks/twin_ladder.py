@@ -7,9 +7,9 @@ after). A run already finished there (``verdict.json`` and ``wall.json``) is reu
 runs can be made one at a time in the background and the tables printed afterwards.
 
 Series error of a run against a reference run: the photographs of both are joined on (trial,
-side, step) and ``rms`` / ``max`` are the RMS and largest |dI_s| over all of them; ``plateau`` is
-the largest |d| of the mean of the last ``--plateau`` steps of each of the four (trial, side)
-series. The same numbers between two seeds of one run give the run-to-run noise they are to be
+side, step) (a run with fewer rocks is compared on its own photographs) and ``rms`` / ``max``
+are the RMS and largest |dI_s| over them; ``plateau`` is the largest |d| of the mean of the
+last ``--plateau`` common steps of each of the four (trial, side) series. The same numbers between two seeds of one run give the run-to-run noise they are to be
 read against.
 
 Table 1 (ladder): continuum, periodic (``--periodic-mpa``) and tube (``--tube-mpa``) against the
@@ -93,15 +93,16 @@ def truth_series(folder: Path) -> pd.DataFrame:
 def series_error(run: pd.DataFrame, reference: pd.DataFrame, *, plateau: int) -> dict:
     """RMS, max and plateau |dI_s| of ``run`` against ``reference`` (module notes) [-]."""
     joined = run.merge(reference, on=KEY, suffixes=("", "_ref"), validate="one_to_one")
-    if len(joined) != len(reference):
-        raise ValueError(f"series do not match: {len(joined)} of {len(reference)} photographs")
+    if len(joined) != min(len(run), len(reference)):
+        raise ValueError(f"series do not match: {len(joined)} common photographs of "
+                         f"{len(run)} and {len(reference)}")
     d = (joined["I_s"] - joined["I_s_ref"]).to_numpy()
     plateaus = []
     for _, group in joined.sort_values(KEY).groupby(["trial", "side"]):
         tail = group.tail(plateau)
         plateaus.append(abs(tail["I_s"].mean() - tail["I_s_ref"].mean()))
-    return {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.max(np.abs(d))),
-            "plateau": float(max(plateaus))}
+    return {"photos": int(len(joined)), "rms": float(np.sqrt(np.mean(d ** 2))),
+            "max": float(np.max(np.abs(d))), "plateau": float(max(plateaus))}
 
 
 def plateau_levels(series: pd.DataFrame, *, plateau: int) -> dict:
@@ -118,13 +119,22 @@ def measure(args) -> dict:
                 rocks=args.rocks)
     plan = [("continuum", None, 1), ("periodic", args.periodic_mpa, 1),
             ("tube", args.tube_mpa, 1)]
-    plan += [("periodic", e, 1) for e in args.softening]
-    plan += [("periodic", args.periodic_mpa, 2)]
+    soft = args.softening_rocks or args.rocks
+    plan = [(f, e, seed, args.rocks) for f, e, seed in plan]
+    plan += [("periodic", e, 1, soft) for e in args.softening]
+    plan += [("periodic", args.periodic_mpa, 2, soft)]
     records = {}
-    for fidelity, e, seed in dict.fromkeys(plan):
+    for fidelity, e, seed, rocks in plan:
+        if run_label(fidelity, e, seed) in records:
+            continue
         label = run_label(fidelity, e, seed)
+        done = (runs / label / "wall.json").exists() and (runs / label / "verdict.json").exists()
+        if args.only_finished and not done:
+            print(f"{label}: not run yet, left out", file=sys.stderr)
+            continue
         print(f"[{time.strftime('%H:%M:%S')}] {label} ...", file=sys.stderr, flush=True)
-        timing = timed_run(runs / label, experiment_argv(case, fidelity=fidelity, youngs_mpa=e,
+        timing = timed_run(runs / label, experiment_argv({**case, "rocks": rocks},
+                                                         fidelity=fidelity, youngs_mpa=e,
                                                          seed=seed, out=runs / label,
                                                          slice_cm=args.slice_cm))
         verdict = json.loads((runs / label / "verdict.json").read_text())["verdict"]
@@ -132,9 +142,12 @@ def measure(args) -> dict:
                               verdict=verdict, series=truth_series(runs / label), **timing)
 
     def row(label, reference):
+        if label not in records or reference not in records:
+            return None
         r = records[label]
         err = series_error(r["series"], records[reference]["series"], plateau=args.plateau)
-        return {"run": label, "E_MPa": r["youngs_mpa"], "wall_s": r["wall_s"],
+        return {"run": label, "E_MPa": r["youngs_mpa"], "rocks": len(r["series"]) // 2,
+                "wall_s": r["wall_s"],
                 "cpu_s": r["cpu_s"], "load": r["load_start"][0], "verdict": r["verdict"],
                 "vs": reference, **{f"dIs_{k}": v for k, v in err.items()},
                 **{f"plateau_{k}": v for k, v in
@@ -148,10 +161,14 @@ def measure(args) -> dict:
     stiff = run_label("periodic", args.softening[0], 1)
     softening = [row(run_label("periodic", e, 1), stiff) for e in args.softening]
     softening.append(row(noise, periodic))
-    return {"case": case, "ladder": ladder, "softening": softening}
+    return {"case": case, "ladder": [r for r in ladder if r],
+            "softening": [r for r in softening if r]}
 
 
 def print_table(title: str, rows: list[dict]) -> None:
+    if not rows:
+        print(f"\n{title}: no finished runs")
+        return
     frame = pd.DataFrame(rows)
     print(f"\n{title}")
     print(frame.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
@@ -170,11 +187,16 @@ def main(argv=None) -> int:
                         help="E of the periodic rung in the ladder [MPa]")
     parser.add_argument("--softening", type=float, nargs="+", default=[30.0, 3.0, 0.3],
                         help="E values of the softening table, reference first [MPa]")
+    parser.add_argument("--softening-rocks", type=int, default=None,
+                        help="rocks per trial of the softening runs and the second seed (as "
+                        "--rocks); a run with fewer rocks is compared on its photographs")
     parser.add_argument("--slice-cm", type=float, default=6.0, help="periodic slice [cm]")
     parser.add_argument("--plateau", type=int, default=4, help="steps of a plateau mean")
     parser.add_argument("--quick", action="store_true",
                         help="a 10 cm tube, 2 rocks, E 3 and 0.3 MPa, 4 cm slice: checks "
                         "that the script works (minutes), measures nothing")
+    parser.add_argument("--only-finished", action="store_true",
+                        help="run nothing: tabulate the runs already finished in --runs")
     parser.add_argument("--json", action="store_true", help="also print the tables as JSON")
     args = parser.parse_args(argv)
     if args.quick:
