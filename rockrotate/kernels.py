@@ -261,6 +261,36 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     return outside
 
 
+@njit(**JIT)
+def segment_std(vals, n_seg, out):
+    """Standard deviation over positions, channels summed in quadrature, per segment.
+
+    Parameters
+    ----------
+    vals : (n_t, n_pos, C) float32
+        Samples along lines (rows) at positions (columns); ``n_pos`` a multiple of ``n_seg``.
+    n_seg : int
+        Equal runs of positions.
+    out : (n_t, n_seg) float64
+        Output: ``sqrt(sum_c var_c)`` over each run's positions (float64 sums).
+    """
+    n_t, n_pos, n_ch = vals.shape
+    m = n_pos // n_seg
+    for a in range(n_t):
+        for g in range(n_seg):
+            total = 0.0
+            for c in range(n_ch):
+                s1 = 0.0
+                s2 = 0.0
+                for k in range(g * m, (g + 1) * m):
+                    v = float(vals[a, k, c])
+                    s1 += v
+                    s2 += v * v
+                mean = s1 / m
+                total += max(s2 / m - mean * mean, 0.0)
+            out[a, g] = math.sqrt(total)
+
+
 @njit(**JIT_PARALLEL)
 def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
               shade_floor, core_means, core_precision, bright, by_angle, dark, lut):

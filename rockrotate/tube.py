@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
+from .kernels import segment_std
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -148,6 +149,8 @@ def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
 _COARSE_SIDE = 800      # strided copy's longer side [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
+_PROFILE_POSITIONS = 1024 # most positions along a side sampled for its profiles [px]
+_PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -180,8 +183,13 @@ def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
 
 
 def _grey(rgb) -> NDArray[np.float32]:
+    """Mean of the three channels on the 0..255 scale, float32 (any dtype, strided views)."""
     scale = 255.0 / 65535.0 if rgb.dtype == np.uint16 else (255.0 if rgb.dtype.kind == "f" else 1.0)
-    return (rgb.astype(np.float32).sum(axis=2) * np.float32(scale / 3.0))
+    grey = rgb[..., 0].astype(np.float32)
+    grey += rgb[..., 1]
+    grey += rgb[..., 2]
+    grey *= np.float32(scale / 3.0)
+    return grey
 
 
 def _coarse_rectangle(rgb, step, name):
@@ -192,7 +200,9 @@ def _coarse_rectangle(rgb, step, name):
     mean = cv2.boxFilter(small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     mean2 = cv2.boxFilter(small * small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     std = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
-    top = float(np.percentile(std, 99.5))
+    # level statistics on every other coarse pixel (the texture varies over a bead, not a px)
+    thin = std[::2, ::2]
+    top = float(np.percentile(thin, 99.5))
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
     scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
@@ -204,8 +214,9 @@ def _coarse_rectangle(rgb, step, name):
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
     best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     region = comp == best
-    inside = float(np.median(std[region]))
-    outside = float(np.median(std[~region])) if np.any(~region) else 0.0
+    thin_region = region[::2, ::2]
+    inside = float(np.median(thin[thin_region])) if np.any(thin_region) else 0.0
+    outside = float(np.median(thin[~thin_region])) if np.any(~thin_region) else 0.0
     if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
         raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "
                               f"{outside:.1f} outside, grey levels)")
@@ -245,9 +256,10 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     import cv2
 
     usable = 0.9 * length
-    n_pos = int(min(max(usable, 16), 1024))
+    per_seg = max(1, int(min(max(usable, 16), _PROFILE_POSITIONS) // n_seg))
+    n_pos = per_seg * n_seg
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
-    dt = 0.25
+    dt = _PROFILE_STEP
     t = np.arange(-search_px, search_px + dt / 2, dt)
     px = start_xy[0] + s[None, :] * direction[0] + t[:, None] * normal[0]
     py = start_xy[1] + s[None, :] * direction[1] + t[:, None] * normal[1]
@@ -261,11 +273,12 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
         vals *= np.float32(255.0 / 65535.0)
     elif rgb.dtype.kind == "f":
         vals *= np.float32(255.0)
-    seg = np.array_split(np.arange(n_pos), n_seg)
-    # standard deviation (not variance): it is linear in the blend fraction of a pixel that
-    # straddles a uniform wall and the textured interior, so halfway is the edge
-    var = np.stack([np.sqrt(vals[:, idx].var(axis=1).sum(axis=-1)) for idx in seg], axis=1)
-    centres = np.array([s[idx].mean() for idx in seg])
+    # standard deviation (not variance) over each segment's positions, channels summed: it is
+    # linear in the blend fraction of a pixel that straddles a uniform wall and the textured
+    # interior, so halfway is the edge
+    var = np.empty((t.size, n_seg))
+    segment_std(np.ascontiguousarray(vals), n_seg, var)
+    centres = s.reshape(n_seg, per_seg).mean(axis=1)
     return var, t, centres
 
 
