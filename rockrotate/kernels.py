@@ -118,22 +118,28 @@ def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
 
 @njit(**JIT)
 def _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2, o3, context, labels,
-               write_labels, brightness, fix_w, w_lo):
+               write_labels, brightness, inv_fix_w, w_lo):
     """:func:`_count_run` with the context rule and, when asked, the label and brightness
     images (tube row ``i``)."""
     n_a = 0
     n_b = 0
+    pixels = img[row]
+    p0 = packed[0]
+    p1 = packed[1]
+    p2 = packed[2]
     for t in range(k):
+        c = col + t
         s = shift[j + t]
-        acc = _pixel_sum(img, packed, row, col + t)
-        label = _bin_label(acc, lut, o1, o2, o3, s)
+        acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
+        label = lut[_lut_index(acc, o1, o2, o3, s)]
+        label = label if acc < SAT_FLAG else 0
         if label == 0 and context[0] > 0:
-            label = _context_label(img, row, col + t, acc, packed, lut, o1, o2, o3, s, context)
+            label = _context_label(img, row, c, acc, packed, lut, o1, o2, o3, s, context)
         n_a += label & 1
         n_b += label >> 1
         if write_labels:
             labels[i, j + t] = label
-            brightness[i, j + t] = ((acc & FIELD_MASK) + o3 - s) / fix_w + w_lo
+            brightness[i, j + t] = ((acc & FIELD_MASK) + o3 - s) * inv_fix_w + w_lo
     return n_a, n_b
 
 
@@ -251,7 +257,7 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 if write_labels or ctx_label > 0:
                     n_a, n_b = _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2,
                                           o3, context, labels, write_labels, brightness,
-                                          fix_w, w_lo)
+                                          1.0 / fix_w, w_lo)
                 else:
                     n_a, n_b = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3)
                 counts[cell, 0] += n_a

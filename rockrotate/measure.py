@@ -127,14 +127,20 @@ def _as_rgb(image) -> tuple[NDArray, str | None]:
     return arr, None
 
 
-def _load(image, scale: float) -> tuple[NDArray, str | None]:
+def _load(image, scale: float, order: str = "rgb") -> tuple[NDArray, str | None]:
+    """The image to analyse at ``scale``, and its path; a file is read in channel ``order``
+    (an array always comes back RGB)."""
     if not (0.0 < scale <= 1.0):
         raise RockrotateError(f"scale must be in (0, 1], got {scale!r}")
-    if isinstance(image, (str, os.PathLike)) and scale in (0.5, 0.25, 0.125):
+    if isinstance(image, (str, os.PathLike)):
         from .io.images import read_image
 
-        return read_image(image, reduce=int(round(1 / scale))), str(image)
-    rgb, path = _as_rgb(image)
+        reduce = int(round(1 / scale)) if scale in (0.5, 0.25, 0.125) else 1
+        rgb, path = read_image(image, reduce=reduce, order=order), str(image)
+        if reduce > 1:
+            return rgb, path
+    else:
+        rgb, path = _as_rgb(image)
     if scale != 1.0:
         import cv2
 
@@ -151,20 +157,24 @@ class _Prepared:
     path: str | None
     tube: TubeGeometry
     sample: _Sample
+    order: str = "rgb"   # channel order of ``rgb``
 
 
 def _prepare(image, *, roi, scale) -> _Prepared:
-    rgb, path = _load(image, scale)
+    # a file stays in OpenCV's BGR: the kernel's per-channel tables take any order
+    order = "bgr" if isinstance(image, (str, os.PathLike)) else "rgb"
+    rgb, path = _load(image, scale, order)
     name = path or "image"
     if roi is not None:
         roi_scaled = roi if scale == 1.0 else [int(round(v * scale)) for v in roi]
         tube = tube_from_roi(roi_scaled, rgb.shape)
     else:
         tube = find_tube(rgb, name=name)
-    return _Prepared(rgb=rgb, name=name, path=path, tube=tube, sample=_draw_sample(rgb, tube, name))
+    return _Prepared(rgb=rgb, name=name, path=path, tube=tube,
+                     sample=_draw_sample(rgb, tube, name, order), order=order)
 
 
-def _draw_sample(rgb, tube: TubeGeometry, name: str) -> _Sample:
+def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sample:
     """Tube pixels on a regular tube-frame lattice: features and illumination design."""
     n_rows, n_cols = tube.shape
     step = max(1.0, math.sqrt(n_rows * n_cols / SAMPLE_PIXELS))
@@ -177,6 +187,8 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str) -> _Sample:
     row = np.floor(xy[:, 1]).astype(np.int64)
     inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
     pix = rgb[row[inside], col[inside]]
+    if order == "bgr":
+        pix = pix[:, ::-1]
     sat = np.iinfo(rgb.dtype).max
     ok = ~np.any(pix >= sat, axis=1)
     pix = pix[ok]
@@ -329,7 +341,7 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
                                height_px=tube.height_px)
             coef = _sub_field(prep.sample.coef, tube, start, width)
             _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                               brightness=True)
+                                               brightness=True, order=prep.order)
             w = cv2.GaussianBlur(w, (0, 0), 1.0)
             for k in (1, 2):
                 area, count = _lit_face_area(lab == k, w)
@@ -446,7 +458,8 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
             model = _size_ab(model, [prep])
         coef = prep.sample.coef
     count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
-                                                   grid=(rows, cols), labels=return_labels)
+                                                   grid=(rows, cols), labels=return_labels,
+                                                   order=prep.order)
     if count_a.sum() + count_b.sum() == 0:
         raise RockrotateError(f"{prep.name}: no bead pixels found in the tube region")
     rule = dict(min_bead_fraction=min_bead_fraction, min_bead_pixels=min_bead_pixels)

@@ -26,7 +26,7 @@ MIN_SIDE_PX = 8  # smallest image side accepted [px]: below this there is nothin
 _EXIF_ORIENTATION = 0x0112
 
 
-def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
+def read_image(path: str | os.PathLike, *, reduce: int = 1, order: str = "rgb") -> NDArray:
     """Read a photograph as an RGB array, EXIF orientation applied.
 
     Parameters
@@ -35,11 +35,14 @@ def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
         JPEG, PNG, TIFF, or camera RAW (needs the ``raw`` extra).
     reduce : {1, 2, 4, 8}, optional
         Decode at 1/reduce of the full size (JPEG decodes faster at reduced size; 8-bit result).
+    order : {"rgb", "bgr"}, optional
+        Channel order of the result; ``"bgr"`` (OpenCV's own) skips the channel swap, for
+        code that reads channels through per-channel tables (``measure``).
 
     Returns
     -------
     ndarray of shape (H, W, 3), uint8 or uint16
-        RGB, rows top to bottom as the photograph is meant to be viewed. Grey images are
+        RGB (or BGR), rows top to bottom as the photograph is meant to be viewed. Grey images are
         replicated to three channels; an alpha channel is dropped.
 
     Raises
@@ -50,6 +53,8 @@ def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
     path = Path(path)
     if reduce not in (1, 2, 4, 8):
         raise RockrotateError(f"reduce must be 1, 2, 4 or 8, got {reduce!r}")
+    if order not in ("rgb", "bgr"):
+        raise RockrotateError(f"order must be 'rgb' or 'bgr', got {order!r}")
     if not path.exists():
         raise RockrotateError(f"{path}: no such file")
     if path.is_dir():
@@ -64,8 +69,10 @@ def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
         rgb = _read_raw(path, data)
         if reduce > 1:
             rgb = _reduce(rgb, reduce)
+        if order == "bgr":
+            rgb = np.ascontiguousarray(rgb[..., ::-1])
     else:
-        rgb = _decode(path, data, reduce)
+        rgb = _decode(path, data, reduce, swap=order == "rgb")
         rgb = apply_orientation(rgb, _orientation(path, data))
     if min(rgb.shape[:2]) < MIN_SIDE_PX:
         raise RockrotateError(f"{path}: image is {rgb.shape[1]}x{rgb.shape[0]} px, too small "
@@ -73,7 +80,7 @@ def read_image(path: str | os.PathLike, *, reduce: int = 1) -> NDArray:
     return rgb
 
 
-def _decode(path: Path, data: bytes, reduce: int) -> NDArray:
+def _decode(path: Path, data: bytes, reduce: int, swap: bool = True) -> NDArray:
     import cv2  # noqa: F811
 
     if reduce == 1:
@@ -96,13 +103,15 @@ def _decode(path: Path, data: bytes, reduce: int) -> NDArray:
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
     elif image.shape[2] == 4 and image.dtype in (np.uint8, np.uint16):
-        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)  # alpha dropped
+        # alpha dropped
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB if swap else cv2.COLOR_BGRA2BGR)
     elif image.shape[2] == 4:
-        image = image[:, :, 2::-1]
+        image = image[:, :, 2::-1] if swap else image[:, :, :3]
     elif image.shape[2] == 3 and image.dtype in (np.uint8, np.uint16):
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)  # BGR -> RGB, here only
+        if swap:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)  # BGR -> RGB, here only
     elif image.shape[2] == 3:
-        image = image[:, :, ::-1]
+        image = image[:, :, ::-1] if swap else image
     else:
         image = np.repeat(image[:, :, :1], 3, axis=2)
     if image.dtype == np.uint8 or image.dtype == np.uint16:

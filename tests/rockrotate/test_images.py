@@ -26,6 +26,25 @@ def test_png_round_trip_is_rgb_and_exact(tmp_path, rng):
     assert tuple(out[0, 0]) == (255, 0, 0)
 
 
+def test_bgr_order_is_the_rgb_image_reversed(tmp_path, rng):
+    # the measurement reads files in OpenCV's order (no swap); same picture, EXIF applied
+    image = _rgb(rng)
+    buffer = io.BytesIO()
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    Image.fromarray(image).save(buffer, format="PNG", exif=exif.tobytes())
+    (tmp_path / "a.png").write_bytes(buffer.getvalue())
+    rgb = read_image(tmp_path / "a.png")
+    bgr = read_image(tmp_path / "a.png", order="bgr")
+    np.testing.assert_array_equal(bgr, rgb[..., ::-1])
+    assert rgb.shape == (40, 24, 3) and bgr.flags.c_contiguous
+    deep = rng.integers(0, 65536, size=(20, 30, 3), dtype=np.uint16)
+    cv2.imwrite(str(tmp_path / "a.tif"), deep[:, :, ::-1])
+    np.testing.assert_array_equal(read_image(tmp_path / "a.tif", order="bgr"), deep[..., ::-1])
+    with pytest.raises(RockrotateError, match="order"):
+        read_image(tmp_path / "a.png", order="rbg")
+
+
 def test_sixteen_bit_tiff_and_png_keep_full_depth(tmp_path, rng):
     image = rng.integers(0, 65536, size=(20, 30, 3), dtype=np.uint16)
     for name in ("a.tif", "a.png"):
