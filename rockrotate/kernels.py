@@ -273,7 +273,7 @@ def segment_std(vals, n_seg, out):
 
     Parameters
     ----------
-    vals : (n_t, n_pos, C) float32
+    vals : (n_t, n_pos, C) uint8, uint16 or float32
         Samples along lines (rows) at positions (columns); ``n_pos`` a multiple of ``n_seg``.
     n_seg : int
         Equal runs of positions.

@@ -261,23 +261,23 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
     dt = _PROFILE_STEP
     t = np.arange(-search_px, search_px + dt / 2, dt)
-    px = start_xy[0] + s[None, :] * direction[0] + t[:, None] * normal[0]
-    py = start_xy[1] + s[None, :] * direction[1] + t[:, None] * normal[1]
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
-    map_x = (px - 0.5).astype(np.float32)
-    map_y = (py - 0.5).astype(np.float32)
+    map_x = np.add.outer((t * normal[0]).astype(np.float32),
+                         (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32))
+    map_y = np.add.outer((t * normal[1]).astype(np.float32),
+                         (start_xy[1] - 0.5 + s * direction[1]).astype(np.float32))
     src = rgb if rgb.dtype in (np.uint8, np.uint16, np.float32) else rgb.astype(np.float32)
     vals = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=0).astype(np.float32)
-    if rgb.dtype == np.uint16:
-        vals *= np.float32(255.0 / 65535.0)
-    elif rgb.dtype.kind == "f":
-        vals *= np.float32(255.0)
+                     borderValue=0)
     # standard deviation (not variance) over each segment's positions, channels summed: it is
     # linear in the blend fraction of a pixel that straddles a uniform wall and the textured
-    # interior, so halfway is the edge
+    # interior, so halfway is the edge [grey levels of 0..255]
     var = np.empty((t.size, n_seg))
     segment_std(np.ascontiguousarray(vals), n_seg, var)
+    if rgb.dtype == np.uint16:
+        var *= 255.0 / 65535.0
+    elif rgb.dtype.kind == "f":
+        var *= 255.0
     centres = s.reshape(n_seg, per_seg).mean(axis=1)
     return var, t, centres
 
