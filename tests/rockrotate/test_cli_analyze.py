@@ -19,7 +19,7 @@ def readme_run(tmp_path_factory):
     return code, out
 
 
-def test_readme_first_command(readme_run, capsys):
+def test_painted_folder_is_mixed(readme_run, capsys):
     code, out = readme_run
     assert code == 0
     verdict = json.loads((out / "verdict.json").read_text())
