@@ -57,6 +57,7 @@ CHROMA_DISTINCT = 3.0      # chromaticity distance of two different hues [Mahala
 SHADOW_GAP = (1.0, 3.2)    # log-brightness gap of a colour's own shadow below it [-]
 MIN_COLOUR_WEIGHT = 0.04   # least share of the tube's pixels of a bead colour [-]
 FALLBACK_WEIGHT = 0.15     # least weight of a chromatically broad bead colour [-]
+RIVAL_SHARE = 0.7          # a second-colour candidate this close in mass to the heaviest [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
 SAME_HUE_SHARE = 0.25      # share of a same-hue pair's brightness gap that is shading [-]
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
@@ -372,10 +373,11 @@ def _kmeans_pp(x, counts, k, rng):
 
 
 _EM_BIN = (0.25, 0.25, 0.15)   # bin size of the points the mixture is fitted to (u1, u2, w)
+_EM_BIN_EARLY = _EM_BIN        # the same for the rounds that also fit the field
 
 
-def _binned(x):
-    """Collapse points onto a grid of ``_EM_BIN`` cells: bin means (B, 3) and counts (B,).
+def _binned(x, size=None):
+    """Collapse points onto a grid of ``size`` (default ``_EM_BIN``) cells: bin means (B, 3) and counts (B,).
 
     The fit sees the same distribution from far fewer points (a bin's mean, not its centre,
     stands for its points, so a tight grey cloud stays tight).
@@ -384,10 +386,11 @@ def _binned(x):
 
     x = np.ascontiguousarray(x, dtype=np.float64)
     means, counts = np.empty_like(x), np.empty(x.shape[0])
-    m = bin_points(x, np.asarray(_EM_BIN, dtype=np.float64), 1 << 22, means, counts)
+    size = np.asarray(_EM_BIN if size is None else size, dtype=np.float64)
+    m = bin_points(x, size, 1 << 22, means, counts)
     if m >= 0:
         return means[:m], counts[:m]
-    idx = np.floor(x / np.asarray(_EM_BIN)).astype(np.int64)     # a very wide spread
+    idx = np.floor(x / size).astype(np.int64)     # a very wide spread
     _, inverse, counts = np.unique(idx, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
     sums = np.stack([np.bincount(inverse, weights=x[:, d], minlength=counts.size)
@@ -482,7 +485,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
     def corrected(s):
         return _corrected(s.feat, s.design, s.coef)
 
-    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+    x, counts = _binned(np.concatenate([corrected(s) for s in samples]), _EM_BIN_EARLY)
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
     for n_iter in EM_ITERATIONS[:-1]:
         means, covs, weights = _em(x, counts, means, covs, weights, n_iter=n_iter)
@@ -490,7 +493,8 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
             # the first image's field has no constant (the mixture's w is relative to it)
             s.coef = _field(s, means, covs, weights, fixed_constant=(s is samples[0]),
                             rounds=1)
-        x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+        x, counts = _binned(np.concatenate([corrected(s) for s in samples]), _EM_BIN_EARLY)
+    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
     means, covs, weights = _em(x, counts, means, covs, weights, n_iter=EM_ITERATIONS[-1])
     return means, covs, weights
 
@@ -625,6 +629,7 @@ def _label_components(means, covs, weights, colors, x=None):
         k1 = max(order[0], key=lambda k: weights[k])
         mass_1 = float(weights[order[0]].sum())
         k2 = None
+        candidates = []
         for cluster in order[1:]:
             k = max(cluster, key=lambda j: weights[j])
             mass_2 = float(weights[cluster].sum())
@@ -638,9 +643,14 @@ def _label_components(means, covs, weights, colors, x=None):
             if same_hue and mass_2 < SHADOW_WEIGHT * mass_1:
                 continue   # the first colour's own shadow or highlight, not a second colour
             if not same_hue or abs(gap) >= SHADOW_GAP[0]:
-                k2 = k
-                break
-        if k2 is not None:
+                candidates.append((k, mass_2))
+        if candidates:
+            # of the candidates nearly as heavy as the heaviest, the tightest in chromaticity:
+            # a bead colour is one albedo, while the chromaticity of voids and shadows is
+            # sensor noise magnified by their low signal (a noisy void can outweigh a colour)
+            top = max(m for _, m in candidates)
+            k2 = min((k for k, m in candidates if m >= RIVAL_SHARE * top),
+                     key=lambda k: spread[k])
             break
     if k2 is None:
         return _single_colour(means, covs, weights, [k1], colors)

@@ -210,12 +210,13 @@ def test_clean_sweep_over_more_seeds(check):
 #: Known failures of the slow sweep (seeds 10-12 x 4 patterns), measured 2026-12-13; strict,
 #: so a fix shows up as an XPASS failure and the entry must then be removed.
 KNOWN_SWEEP_FAILURES = {
-    "black_white": "fraction_a off by up to 0.052 (highlight on a black bead reads as a "
-                   "shadowed white bead); I_s within 0.015",
-    "white_black": "fraction_a off by up to 0.114 (same confusion); I_s within 0.016",
-    "cream_black": "fraction_a off by up to 0.078 (same confusion); I_s within 0.003",
-    "tiny_3_4": "fraction_a off by up to 0.036 on 3-4 px beads; I_s within 0.006",
-    "combined": "fraction_a off by up to 0.035 (mixed pattern seed 10); I_s within 0.009",
+    "black_white": "I_s off by up to 0.024 (streamwise seed 10: the blurred rim of each white "
+                   "bead against a void has the black beads' brightness and reads black), "
+                   "fraction_a by 0.035",
+    "white_black": "fraction_a off by up to 0.114: A and B swapped by the lit-face size rule "
+                   "(thin rim fragments of the large black beads' faces); I_s within 0.018",
+    "cream_black": "fraction_a off by up to 0.078 (the same size-rule swap); I_s within 0.003",
+    "combined": "fraction_a off by up to 0.030 (partial seed 11); I_s within 0.009",
 }
 
 
