@@ -117,29 +117,36 @@ def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
 
 
 @njit(**JIT)
-def _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2, o3, context, labels,
-               write_labels, brightness, inv_fix_w, w_lo):
-    """:func:`_count_run` with the context rule and, when asked, the label and brightness
-    images (tube row ``i``)."""
-    n_a = 0
-    n_b = 0
+def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab_row,
+               bright_row, inv_fix_w, w_lo):
+    """:func:`_count_run` with the context rule, writing the labels and the brightness
+    ``w - f`` of tube columns ``j .. j + k - 1`` into ``lab_row`` and ``bright_row``."""
     pixels = img[row]
     p0 = packed[0]
     p1 = packed[1]
     p2 = packed[2]
+    labs = lab_row[j:j + k]
+    bright = bright_row[j:j + k]
+    sh = shift[j:j + k]
+    # plain table lookups first (a loop without calls or branches: it vectorises) ...
     for t in range(k):
         c = col + t
-        s = shift[j + t]
         acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
-        label = lut[_lut_index(acc, o1, o2, o3, s)]
-        label = label if acc < SAT_FLAG else 0
-        if label == 0 and context[0] > 0:
-            label = _context_label(img, row, c, acc, packed, lut, o1, o2, o3, s, context)
-        n_a += label & 1
-        n_b += label >> 1
-        if write_labels:
-            labels[i, j + t] = label
-            brightness[i, j + t] = ((acc & FIELD_MASK) + o3 - s) * inv_fix_w + w_lo
+        label = lut[_lut_index(acc, o1, o2, o3, sh[t])]
+        labs[t] = label if acc < SAT_FLAG else 0
+        bright[t] = ((acc & FIELD_MASK) + o3 - sh[t]) * inv_fix_w + w_lo
+    # ... then the dark-bead context rule on the pixels left at 0
+    if context[0] > 0:
+        for t in range(k):
+            if labs[t] == 0:
+                c = col + t
+                labs[t] = _context_label(img, row, c, _pixel_sum(img, packed, row, c), packed,
+                                         lut, o1, o2, o3, sh[t], context)
+    n_a = 0
+    n_b = 0
+    for t in range(k):
+        n_a += labs[t] & 1
+        n_b += labs[t] >> 1
     return n_a, n_b
 
 
@@ -219,6 +226,9 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     for blk in prange(n_blocks):
         shift = np.empty(n_cols, dtype=np.int64)
         stops = np.empty(n_cells, dtype=np.int64)
+        # scratch row for the context rule when no label image is written
+        lab_buf = np.empty(n_cols if ctx_label > 0 and not write_labels else 1, dtype=np.uint8)
+        bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
         for j in range(n_cols):
             stops[col_cell[j]] = j + 1
         miss = 0
@@ -254,10 +264,12 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 k = 1
                 if runs:
                     k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stops[cell])
-                if write_labels or ctx_label > 0:
-                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, i, j, k, o1, o2,
-                                          o3, context, labels, write_labels, brightness,
-                                          1.0 / fix_w, w_lo)
+                if write_labels:
+                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                          context, labels[i], brightness[i], 1.0 / fix_w, w_lo)
+                elif ctx_label > 0:
+                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                          context, lab_buf, bright_buf, 1.0 / fix_w, w_lo)
                 else:
                     n_a, n_b = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3)
                 counts[cell, 0] += n_a
