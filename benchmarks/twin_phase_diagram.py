@@ -93,9 +93,28 @@ def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.Da
     return summary
 
 
+def separation(frame: pd.DataFrame, k: float) -> list[dict]:
+    """Per size ratio: runs, decided (mixed or segregated) runs, and how many of those Eq. 16
+    with constant ``k`` (and with the paper's K = 2.2) puts on the wrong side."""
+    from rockrotate import theory
+
+    k_paper = float(theory.model_constant(theory.PAPER_BETA, theory.PAPER_ALPHA, 0.5))
+    rows = []
+    for ratio, group in frame.groupby("size_ratio"):
+        decided = group[group["verdict"].isin(["mixed", "segregated"])]
+        predicted = np.where(decided["x"] / k > 1.0, "mixed", "segregated")
+        paper = np.where(decided["x"] / k_paper > 1.0, "mixed", "segregated")
+        rows.append({"size_ratio": round(float(ratio), 3), "runs": int(len(group)),
+                     "decided": int(len(decided)),
+                     "misclassified": int(np.sum(predicted != decided["verdict"])),
+                     "misclassified_paper_K": int(np.sum(paper != decided["verdict"])),
+                     "boundary": int((group["verdict"] == "boundary").sum()),
+                     "inconclusive": int((group["verdict"] == "inconclusive").sum())})
+    return rows
+
+
 def fit_and_separation(summary: pd.DataFrame) -> dict:
     """K fitted on the d_bar = 0.6 runs; Eq. 16 with it on every run, per size ratio."""
-    from rockrotate import theory
     from rockrotate.fit import check_summary, fit_k
 
     frame = check_summary(summary)
@@ -106,21 +125,18 @@ def fit_and_separation(summary: pd.DataFrame) -> dict:
         fit = fit_k(used["x"].to_numpy(), used["verdict"].to_numpy(), concentration=0.5)
     except ValueError as error:  # RockrotateError: the 0.6 runs do not bound K
         out["error"] = str(error)
+        segregated = used.loc[used["verdict"] == "segregated", "x"]
+        mixed = used.loc[used["verdict"] == "mixed", "x"]
+        if len(segregated):  # each segregated run says K > x
+            out["K_lower_bound"] = float(segregated.max())
+            out["L_boundary_cm_d0.6_below"] = float(used.loc[segregated.idxmax(), "length_cm"])
+        if len(mixed):  # each mixed run says K < x
+            out["K_upper_bound"] = float(mixed.min())
+        if "K_lower_bound" in out:  # the smallest K the 0.6 runs allow, most in favour of mixed
+            out["by_size_ratio"] = separation(frame, out["K_lower_bound"])
         return out
     out.update(K=fit.K, K_interval=list(fit.K_interval), fit_misclassified=fit.misclassified_count)
-    k_paper = float(theory.model_constant(theory.PAPER_BETA, theory.PAPER_ALPHA, 0.5))
-    rows = []
-    for ratio, group in frame.groupby("size_ratio"):
-        decided = group[group["verdict"].isin(["mixed", "segregated"])]
-        predicted = np.where(decided["x"] / fit.K > 1.0, "mixed", "segregated")
-        paper = np.where(decided["x"] / k_paper > 1.0, "mixed", "segregated")
-        rows.append({"size_ratio": round(float(ratio), 3), "runs": int(len(group)),
-                     "decided": int(len(decided)),
-                     "misclassified": int(np.sum(predicted != decided["verdict"])),
-                     "misclassified_paper_K": int(np.sum(paper != decided["verdict"])),
-                     "boundary": int((group["verdict"] == "boundary").sum()),
-                     "inconclusive": int((group["verdict"] == "inconclusive").sum())})
-    out["by_size_ratio"] = rows
+    out["by_size_ratio"] = separation(frame, fit.K)
     out["L_boundary_cm_d0.6"] = float(100 * 1.8 / (fit.K * 0.5 * (1 - D_BAR_FIT)))
     return out
 
@@ -196,7 +212,10 @@ def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
         chosen[name] = {"length_cm": float(row.length_cm), "verdict": row.verdict,
                         "left_right_discord_first6": float(row.discord)}
     axes[0].set_ylabel(f"$I_s$ ({rung} rung)")
-    axes[0].legend(fontsize=7)
+    for axis in axes:
+        if axis.lines:
+            axis.legend(fontsize=7)
+            break
     write_figure(out / f"fig4_d0.6_{rung}.png", figure)
     return chosen
 
@@ -249,6 +268,12 @@ def plot(out: Path, panels: list[tuple[str, pd.DataFrame, dict]]) -> None:
                                   color="#2ca02c", alpha=0.12,
                                   label=f"K interval [{lo:.3g}, {hi:.3g}]")
             axis.legend(fontsize=7, loc="upper left")
+        elif "K_lower_bound" in fitted:
+            d = np.linspace(0.3, 0.95, 200)
+            axis.plot(d, 100.0 / (fitted["K_lower_bound"] * 0.5 * (1 - d)), ":",
+                      color="#2ca02c", label=f"K > {fitted['K_lower_bound']:.3g} (d=0.6 runs "
+                      "all segregated): boundary below this curve")
+            axis.legend(fontsize=7, loc="upper left")
         aspect = summary["length_cm"] / summary["height_cm"]
         axis.set_yscale("log")
         axis.set_ylim(0.7 * float(aspect.min()), 3.0 * float(aspect.max()))
@@ -268,6 +293,14 @@ def report(name: str, summary: pd.DataFrame, fitted: dict) -> dict:
         print(pd.DataFrame(fitted["by_size_ratio"]).to_string(index=False))
     else:
         print(f"K at d_bar = 0.6 not fitted: {fitted.get('error')}")
+        if "K_lower_bound" in fitted:
+            print(f"  the d_bar = 0.6 runs say K > {fitted['K_lower_bound']:.4g} (segregated "
+                  f"down to L = {fitted['L_boundary_cm_d0.6_below']:g} cm; paper K = 2.2)")
+        if "K_upper_bound" in fitted:
+            print(f"  the d_bar = 0.6 runs say K < {fitted['K_upper_bound']:.4g}")
+        if "by_size_ratio" in fitted:
+            print(f"  Eq. 16 with K = {fitted['K_lower_bound']:.4g}, the smallest K they allow:")
+            print(pd.DataFrame(fitted["by_size_ratio"]).to_string(index=False))
     steps = monotone(summary)
     print(pd.DataFrame(steps).to_string(index=False))
     at46, at246 = verdicts_at(summary, 46.0), verdicts_at(summary, 246.0)
