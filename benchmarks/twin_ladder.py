@@ -16,6 +16,9 @@ Table 1 (ladder): continuum, periodic (``--periodic-mpa``) and tube (``--tube-mp
 tube run. Table 2 (softening): the periodic rung at each ``--softening`` E against the first
 (the stiffest, Table II's 30 MPa by default), and the second seed for scale.
 
+It also draws the series of Table 1's and Table 2's runs into ``RUNS/ladder_series.png`` and
+``RUNS/softening_series.png``.
+
 Usage::
 
     python benchmarks/twin_ladder.py [--runs /tmp/twin-ladder] [--quick] [--json]
@@ -161,8 +164,36 @@ def measure(args) -> dict:
     stiff = run_label("periodic", args.softening[0], 1)
     softening = [row(run_label("periodic", e, 1), stiff) for e in args.softening]
     softening.append(row(noise, periodic))
+    plot_series(runs / "ladder_series.png", records,
+                [run_label("continuum", None, 1), periodic, tube])
+    plot_series(runs / "softening_series.png", records,
+                [run_label("periodic", e, 1) for e in args.softening] + [noise])
     return {"case": case, "ladder": [r for r in ladder if r],
             "softening": [r for r in softening if r]}
+
+
+def plot_series(path: Path, records: dict, labels: list[str]) -> None:
+    """I_s against step of the given runs, one panel per (trial, side), into ``path`` (PNG)."""
+    from matplotlib.figure import Figure
+    from rockrotate.io.write import write_figure
+
+    figure = Figure(figsize=(11.0, 3.2), dpi=110, layout="constrained")
+    axes = figure.subplots(1, 4, sharey=True)
+    panels = [("rock_rotate", "right"), ("rock_rotate", "left"), ("control", "right"),
+              ("control", "left")]
+    for axis, (trial, side) in zip(axes, panels):
+        for label in labels:
+            if label not in records:
+                continue
+            series = records[label]["series"]
+            rows = series[(series.trial == trial) & (series.side == side)].sort_values("step")
+            axis.plot(rows["step"], rows["I_s"], "o-", ms=3,
+                      label=f"{label} ({records[label]['verdict']})")
+        axis.set_title(f"{trial} {side}", fontsize=9)
+        axis.set_xlabel("step")
+    axes[0].set_ylabel("$I_s$")
+    axes[0].legend(fontsize=7)
+    write_figure(path, figure)
 
 
 def print_table(title: str, rows: list[dict]) -> None:
