@@ -3,8 +3,10 @@
 Throughput is particles x steps / seconds of the time-step loop, per phase:
 
 * **settling**: the first ``--steps`` steps from the loose lattice (0.2 s at the default 20,000);
-* **packed**: ``--extra`` more steps on the bed that the settling left (twin: ``twin bench``'s
-  ``warmup`` = settling steps, untimed; LIGGGHTS: the ``EXTRA`` stage of ``in.bench_liggghts``).
+* **packed**: ``--extra`` more steps on the bed that the settling left (twin: the same run
+  continued; LIGGGHTS: the ``EXTRA`` stage of ``in.bench_liggghts``). With ``--checkpoint``
+  the twin times the packed phase from a saved settled bed (1 and 2 threads) and settles
+  only once (2 threads) to write it; each code's packed phase is its own bed at t = 0.2 s.
 
 It prints the twin (``twin.commands.bench.run_bench``, 1 and 2 threads) and LIGGGHTS
 (``benchmarks/liggghts.py``, 1 and 2 MPI ranks) with the ratios twin/LIGGGHTS (the target is
@@ -14,6 +16,8 @@ particle for N = 1e3, 1e4, 1e5 beds of the same depth (the lattice widened in x 
 
     python benchmarks/dem_vs_liggghts.py [--steps 20000] [--extra 5000] [--json]
     python benchmarks/dem_vs_liggghts.py --steps 2000 --extra 1000 --scaling-steps 500  # quick
+    python benchmarks/dem_vs_liggghts.py --checkpoint /tmp/bed.npz --liggghts-dir /tmp/ligg \
+        --extra 2000 --scaling-steps 0 --no-bidisperse      # packed phase, settles once
 
 Time it on an otherwise idle machine: with 2 ranks or 2 threads on 2 cores, any other busy
 process ruins the figure (the load average is printed with every measurement).
@@ -37,33 +41,62 @@ import liggghts  # noqa: E402  (benchmarks/liggghts.py)
 SCALING_PARTICLES = (1000, 10000, 100000)
 
 
-def twin_phases(*, particles: int, steps: int, extra: int, threads: int,
-                size_ratio: float = 1.0) -> dict:
-    """Twin throughput of the settling and the packed phase (``twin bench``'s API)."""
-    from twin.commands.bench import run_bench
+def _phase_summary(run: dict) -> dict:
+    return {key: run[key] for key in ("steps", "seconds", "particles", "particle_steps_per_second",
+                                      "h99_m", "phi_slab", "kinetic_energy_j", "rebuilds",
+                                      "contacts", "time_s")}
 
-    phases = {}
+
+def twin_phases(*, particles: int, steps: int, extra: int, threads: int,
+                size_ratio: float = 1.0, save: Path | None = None) -> dict:
+    """Twin throughput of the settling phase and, on the same run, the packed phase.
+
+    ``save``: write the checkpoint of the settled bed (after ``steps`` steps) there.
+    """
+    from twin.commands.bench import bench_simulation, timed_run
+
     load = os.getloadavg()[0]
-    settle = run_bench(particles=particles, steps=steps, threads=threads, size_ratio=size_ratio)
-    phases["settling"] = settle
+    sim = bench_simulation(particles=particles, threads=threads, size_ratio=size_ratio)
+    phases = {"settling": timed_run(sim, steps)}
+    if save is not None:
+        sim.save_checkpoint(save)
     if extra:
-        phases["packed"] = run_bench(particles=particles, steps=extra, warmup=steps,
-                                     threads=threads, size_ratio=size_ratio)
+        phases["packed"] = timed_run(sim, extra)
     return {"threads": threads, "size_ratio": size_ratio, "load_before": load,
             "load_after": os.getloadavg()[0],
-            "phases": {name: {"steps": run["steps"], "seconds": run["seconds"],
-                              "particles": run["particles"],
-                              "particle_steps_per_second": run["particle_steps_per_second"],
-                              "h99_m": run["h99_m"], "phi_slab": run["phi_slab"],
-                              "kinetic_energy_j": run["kinetic_energy_j"]}
-                       for name, run in phases.items()}}
+            "phases": {name: _phase_summary(run) for name, run in phases.items()}}
 
 
-def liggghts_phases(*, particles: int, steps: int, extra: int, ranks: int) -> dict:
-    """LIGGGHTS throughput of the same two phases."""
-    run = liggghts.run_settle(particles=particles, steps=steps, extra=extra, ranks=ranks)
+def twin_packed(checkpoint: Path, *, extra: int, threads: int) -> dict:
+    """Twin throughput of ``extra`` packed-phase steps from a settled-bed checkpoint."""
+    from twin.commands.bench import bench_simulation, timed_run
+
+    load = os.getloadavg()[0]
+    run = timed_run(bench_simulation(threads=threads, checkpoint=checkpoint), extra)
+    return {"threads": threads, "size_ratio": 1.0, "load_before": load,
+            "load_after": os.getloadavg()[0], "checkpoint": str(checkpoint),
+            "phases": {"packed": _phase_summary(run)}}
+
+
+def liggghts_phases(*, particles: int, steps: int, extra: int, ranks: int,
+                    workdir: Path | None = None, reuse: bool = False) -> dict:
+    """LIGGGHTS throughput of the same two phases (``reuse``: read a finished run of the
+    same steps in ``workdir`` instead of running it again)."""
+    folder = None if workdir is None else Path(workdir) / f"settle_r{ranks}"
+    tag = f"N{particles}_r{ranks}"
+    if reuse and folder is not None and (folder / f"final2_{tag}.dump").exists():
+        run = liggghts.collect_settle(folder, tag=tag, steps=steps)
+        ran = [phase["steps"] for phase in run["phases"]]
+        if ran != [steps, extra]:
+            raise liggghts.LiggghtsError(f"{folder}: the kept run has steps {ran}, "
+                                         f"not [{steps}, {extra}]")
+        run.update({"load_before": float("nan"), "load_after": float("nan"), "reused": True})
+    else:
+        run = liggghts.run_settle(particles=particles, steps=steps, extra=extra, ranks=ranks,
+                                  workdir=folder)
     states = list(run["states"].values())
     return {"ranks": ranks, "load_before": run["load_before"], "load_after": run["load_after"],
+            "reused": run.get("reused", False),
             "phases": {phase["phase"]: {**phase, "h99_m": state["h99_m"],
                                         "phi_slab": state.get("phi_slab")}
                        for phase, state in zip(run["phases"], states)}}
@@ -113,25 +146,44 @@ def twin_scaling(*, steps: int, threads: int, particles=SCALING_PARTICLES) -> li
 
 
 def compare(*, particles: int, steps: int, extra: int, scaling_steps: int,
-            size_ratio: float = 0.4) -> dict:
-    """Run everything, one measurement after another; returns the whole report."""
+            size_ratio: float = 0.4, checkpoint: Path | None = None,
+            liggghts_dir: Path | None = None, reuse_liggghts: bool = False,
+            bidisperse: bool = True) -> dict:
+    """Run everything, one measurement after another; returns the whole report.
+
+    ``checkpoint``: the packed phase of the twin from this settled bed (written by a
+    2-thread settle first when missing; the 1-thread run then times the packed phase only).
+    """
     report = {"particles": particles, "steps": steps, "extra": extra,
               "liggghts": [liggghts_phases(particles=particles, steps=steps, extra=extra,
-                                           ranks=ranks) for ranks in (1, 2)],
-              "twin": [twin_phases(particles=particles, steps=steps, extra=extra, threads=threads)
-                       for threads in (1, 2)]}
-    report["bidisperse"] = twin_phases(particles=particles, steps=steps, extra=extra, threads=2,
-                                       size_ratio=size_ratio)
+                                           ranks=ranks, workdir=liggghts_dir,
+                                           reuse=reuse_liggghts) for ranks in (1, 2)]}
+    if checkpoint is None:
+        report["twin"] = [twin_phases(particles=particles, steps=steps, extra=extra,
+                                      threads=threads) for threads in (1, 2)]
+    else:
+        checkpoint = Path(checkpoint)
+        two = (twin_packed(checkpoint, extra=extra, threads=2) if checkpoint.exists() else
+               twin_phases(particles=particles, steps=steps, extra=extra, threads=2,
+                           save=checkpoint))
+        report["twin"] = [twin_packed(checkpoint, extra=extra, threads=1), two]
+    if bidisperse:
+        report["bidisperse"] = twin_phases(particles=particles, steps=steps, extra=extra,
+                                           threads=2, size_ratio=size_ratio)
     report["scaling"] = twin_scaling(steps=scaling_steps, threads=2) if scaling_steps else []
     ratios = {}
-    for phase in report["twin"][1]["phases"]:
+    for phase in ("settling", "packed"):
         for twin_run, ligg_run in zip(report["twin"], report["liggghts"]):
-            key = f"{phase}: twin {twin_run['threads']} thr / LIGGGHTS {ligg_run['ranks']} ranks"
-            ratios[key] = (twin_run["phases"][phase]["particle_steps_per_second"]
-                           / ligg_run["phases"][phase]["particle_steps_per_second"])
-        mono = report["twin"][1]["phases"][phase]["particle_steps_per_second"]
-        ratios[f"{phase}: bidisperse {size_ratio} / monodisperse, per bead, 2 thr"] = (
-            report["bidisperse"]["phases"][phase]["particle_steps_per_second"] / mono)
+            if phase in twin_run["phases"] and phase in ligg_run["phases"]:
+                key = (f"{phase}: twin {twin_run['threads']} thr / LIGGGHTS "
+                       f"{ligg_run['ranks']} ranks")
+                ratios[key] = (twin_run["phases"][phase]["particle_steps_per_second"]
+                               / ligg_run["phases"][phase]["particle_steps_per_second"])
+        mono = report["twin"][1]["phases"].get(phase)
+        if bidisperse and mono is not None and phase in report["bidisperse"]["phases"]:
+            ratios[f"{phase}: bidisperse {size_ratio} / monodisperse, per bead, 2 thr"] = (
+                report["bidisperse"]["phases"][phase]["particle_steps_per_second"]
+                / mono["particle_steps_per_second"])
     report["ratios"] = ratios
     return report
 
@@ -143,8 +195,9 @@ def _print(report: dict) -> None:
         for name, phase in run["phases"].items():
             print(f"  LIGGGHTS {run['ranks']} rank(s)  {name:9s} "
                   f"{phase['particle_steps_per_second']:10.4g}  H_99={phase['h99_m']:.6f} m  "
-                  f"(load {run['load_before']:.2f}/{run['load_after']:.2f})")
-    for run in report["twin"] + [report["bidisperse"]]:
+                  + ("(kept run)" if run["reused"] else
+                     f"(load {run['load_before']:.2f}/{run['load_after']:.2f})"))
+    for run in report["twin"] + ([report["bidisperse"]] if "bidisperse" in report else []):
         label = f"twin {run['threads']} thread(s)" + (
             f" bidisperse {run['size_ratio']}" if run["size_ratio"] < 1.0 else "")
         for name, phase in run["phases"].items():
@@ -168,12 +221,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scaling-steps", type=int, default=2000,
                         help="settling steps per N of the scaling test (0: skip it)")
     parser.add_argument("--size-ratio", type=float, default=0.4, help="bidisperse run")
+    parser.add_argument("--no-bidisperse", action="store_true", help="skip the bidisperse run")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="twin packed phase from this settled bed (.npz; written by a "
+                        "2-thread settle when missing): no second twin settle")
+    parser.add_argument("--liggghts-dir", type=Path, default=None,
+                        help="keep the LIGGGHTS runs here (settle_r1, settle_r2)")
+    parser.add_argument("--reuse-liggghts", action="store_true",
+                        help="read the kept LIGGGHTS runs of --liggghts-dir instead of "
+                        "running them again (same --steps and --extra)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
     try:
         liggghts.find_liggghts()
         report = compare(particles=args.particles, steps=args.steps, extra=args.extra,
-                         scaling_steps=args.scaling_steps, size_ratio=args.size_ratio)
+                         scaling_steps=args.scaling_steps, size_ratio=args.size_ratio,
+                         checkpoint=args.checkpoint, liggghts_dir=args.liggghts_dir,
+                         reuse_liggghts=args.reuse_liggghts, bidisperse=not args.no_bidisperse)
     except (liggghts.LiggghtsError, ValueError) as error:
         print(f"dem_vs_liggghts: error: {error}", file=sys.stderr)
         return 1

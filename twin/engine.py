@@ -86,6 +86,46 @@ def damping_beta(restitution: float) -> float:
     return log_e / math.sqrt(log_e * log_e + math.pi * math.pi)
 
 
+def law_tables(state: ParticleState, materials, walls):
+    """Contact-law tables of a run: (pair (S, S, C), uniform, wall (W, S, C)).
+
+    Rows are :func:`twin.kernels.contact.law_row` of each species pair (mixed Y*, G*;
+    beta of the mean restitution; mean mu, mu_r) and of each wall against each species.
+    ``uniform`` is True when every species present has one radius and one mass and no
+    bead is frozen: the pair rows then also hold R* and m*, and the kernel skips their
+    divisions.
+    """
+    s = len(materials)
+    free = state.inv_mass != 0.0
+    radius, mass = np.zeros(s), np.zeros(s)
+    uniform = bool(free.all())
+    for a in range(s):
+        rows = state.species == a
+        if rows.any():
+            radius[a], mass[a] = state.radii[rows][0], state.mass[rows][0]
+            uniform = uniform and bool(np.all(state.radii[rows] == radius[a])
+                                       and np.all(state.mass[rows] == mass[a]))
+    pair = np.zeros((s, s, _contact.LAW_COLUMNS))
+    for a, ma in enumerate(materials):
+        for b, mb in enumerate(materials):
+            present = radius[a] > 0.0 and radius[b] > 0.0
+            reff = radius[a] * radius[b] / (radius[a] + radius[b]) if present else 0.0
+            meff = mass[a] * mass[b] / (mass[a] + mass[b]) if present else 0.0
+            pair[a, b] = _contact.law_row(
+                effective_modulus(ma, mb), effective_shear_modulus(ma, mb),
+                damping_beta(0.5 * (ma.restitution + mb.restitution)),
+                0.5 * (ma.friction + mb.friction),
+                0.5 * (ma.rolling_friction + mb.rolling_friction), reff, meff)
+    wall = np.zeros((len(walls), s, _contact.LAW_COLUMNS))
+    for w, wl in enumerate(walls):
+        for b, mb in enumerate(materials):
+            wall[w, b] = _contact.law_row(
+                effective_modulus(wl.material, mb), effective_shear_modulus(wl.material, mb),
+                damping_beta(wl.material.restitution), wl.material.friction,
+                wl.material.rolling_friction)
+    return pair, uniform, wall
+
+
 class Gravity:
     """Gravity vector g(t) [m/s^2]: constant, a callable, or a linear schedule.
 
@@ -232,26 +272,7 @@ class Simulation:
         self.step = 0
         self.n_rebuilds = 0
         n = state.n
-        s = len(materials)
-        pair = np.zeros((5, s, s))
-        for a, ma in enumerate(materials):
-            for b, mb in enumerate(materials):
-                pair[0, a, b] = effective_modulus(ma, mb)
-                pair[1, a, b] = effective_shear_modulus(ma, mb)
-                pair[2, a, b] = damping_beta(0.5 * (ma.restitution + mb.restitution))
-                pair[3, a, b] = 0.5 * (ma.friction + mb.friction)
-                pair[4, a, b] = 0.5 * (ma.rolling_friction + mb.rolling_friction)
-        self._pair = tuple(np.ascontiguousarray(t) for t in pair)
-        w = max(len(box.walls), 0)
-        wall = np.zeros((5, max(w, 1), s))
-        for iw, wl in enumerate(box.walls):
-            for b, mb in enumerate(materials):
-                wall[0, iw, b] = effective_modulus(wl.material, mb)
-                wall[1, iw, b] = effective_shear_modulus(wl.material, mb)
-                wall[2, iw, b] = damping_beta(wl.material.restitution)
-                wall[3, iw, b] = wl.material.friction
-                wall[4, iw, b] = wl.material.rolling_friction
-        self._wall = tuple(np.ascontiguousarray(t[:w]) for t in wall)
+        self._law, self._uniform, self._wall_law = law_tables(state, materials, box.walls)
         self._wall_axis = np.array([wl.axis for wl in box.walls], dtype=np.int64)
         self._wall_position = np.array([wl.position for wl in box.walls], dtype=np.float64)
         self._wall_sign = np.array([float(wl.side) for wl in box.walls], dtype=np.float64)
@@ -284,10 +305,11 @@ class Simulation:
         self._nbr_start = np.zeros(n + 1, np.int64)
         self._nbr_list = np.zeros(max(16 * n, 16), np.int64)
         self._nbr_slot = np.full(self._nbr_list.size, -1, np.int64)
+        # one-pass list build: up to 2 K neighbours per row gathered, then compacted
+        self._gathered = np.zeros(n * 2 * state.partner.shape[1], np.int64)
         c = integration.threads
         self._chunk_bounds = np.zeros((c, 3), np.int64)
-        self._fbuf = np.zeros((c, n, 3))
-        self._tbuf = np.zeros((c, n, 3))
+        self._buf = np.zeros((c, n, 6))  # per-chunk pair force [N] and torque [N m]
         self._status = np.zeros((c, 3), np.int64)
         self._drift_status = np.zeros((c, 3), np.int64)
         self._disp = np.zeros(c)
@@ -330,8 +352,9 @@ class Simulation:
         serial = self.integration.threads == 1
         pick = (lambda module, name: getattr(module, name + "_serial" if serial else name))
         return {name: pick(module, name) for module, names in (
-            (_cells, ("count_neighbours", "fill_neighbours", "attach_history")),
-            (_contact, ("pair_forces",)), (_integrate, ("kick_drift", "finish_step")))
+            (_cells, ("neighbours", "gather_neighbours", "compact_neighbours",
+                      "attach_history")), (_contact, ("pair_forces",)),
+            (_integrate, ("finish",)))
             for name in names}
 
     def _rebuild(self):
@@ -356,12 +379,15 @@ class Simulation:
                          self._cell_count, self._cell_start, self._cell_beads)
         args = (st.positions, st.radii, st.inv_mass, self._cell_of, self._cell_start,
                 self._cell_beads, self._ncell, self._len, self._periodic, self.skin)
-        self._k["count_neighbours"](*args, self._counts)
+        self._k["gather_neighbours"](*args, self._gathered, self._counts)
         total = _cells.prefix_sum(self._counts, self._nbr_start)
         if total > self._nbr_list.size:
             self._nbr_list = np.zeros(int(total * 1.3) + 16, np.int64)
             self._nbr_slot = np.full(self._nbr_list.size, -1, np.int64)
-        self._k["fill_neighbours"](*args, self._nbr_start, self._nbr_list)
+        if int(self._counts.max()) <= self._gathered.size // st.n:  # one pass was enough
+            self._k["compact_neighbours"](self._gathered, self._nbr_start, self._nbr_list)
+        else:
+            self._k["neighbours"](True, *args, self._nbr_start, self._nbr_list)
         self._k["attach_history"](self._nbr_start, self._nbr_list, st.partner, st.shear,
                                   self._nbr_slot)
         _cells.balance_chunks(self._nbr_start, self._nbr_list, self._chunk_bounds)
@@ -371,21 +397,19 @@ class Simulation:
     def _forces(self, g, dt):
         st = self.state
         integ = self.integration
-        ystar, gstar, beta, mu, mur = self._pair
         self._k["pair_forces"](
             st.positions, st.velocities, st.angular_velocities, st.radii, st.mass, st.inv_mass,
             st.species, self._nbr_start, self._nbr_list, self._nbr_slot, self._chunk_bounds,
-            st.partner, st.shear, self._len, self._periodic, ystar, gstar, beta, mu, mur,
-            integ.clip_attraction, dt, integ.max_overlap_fraction, self._fbuf, self._tbuf,
-            self._status)
+            st.partner, st.shear, self._len, self._periodic, self._law, self._uniform,
+            integ.clip_attraction, dt, integ.max_overlap_fraction, self._buf, self._status)
         self._check("pair")
-        wy, wg, wb, wm, wr = self._wall
-        self._k["finish_step"](
-            dt, g, self._fbuf, self._tbuf, self._chunk_bounds, st.positions, st.velocities,
+        self._k["finish"](
+            dt, g, self._buf, self._chunk_bounds, st.positions, st.velocities,
             st.angular_velocities, st.forces, st.torques, st.radii, st.mass, st.inv_mass,
-            st.inv_inertia, st.species,
-            self._wall_axis, self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
-            integ.clip_attraction, integ.max_overlap_fraction, st.wall_shear, self._status)
+            st.inv_inertia, st.species, self._wall_axis, self._wall_position, self._wall_sign,
+            self._wall_law, integ.clip_attraction, integ.max_overlap_fraction, st.wall_shear,
+            self._status, (False, self._xref, self._lo, self._hi, self._periodic, self._disp,
+                           self._drift_status))
         self._check("finish")
 
     def run(self, steps: int, *, callback: Callable[["Simulation"], None] | None = None,
@@ -435,20 +459,16 @@ class Simulation:
     def _call_advance(self, n_steps, mid_step, gravity):
         st = self.state
         integ = self.integration
-        ystar, gstar, beta, mu, mur = self._pair
-        wy, wg, wb, wm, wr = self._wall
-        advance = (_integrate.advance_serial if integ.threads == 1
-                   else _integrate.advance_threaded)
-        return advance(
-            n_steps, mid_step, integ.dt, gravity, (0.5 * self.skin) ** 2,
+        return _integrate.advance(
+            integ.threads > 1, n_steps, mid_step, integ.dt, gravity, (0.5 * self.skin) ** 2,
             st.positions, st.velocities, st.angular_velocities, st.forces, st.torques,
             st.radii, st.mass, st.inv_mass, st.inv_inertia, st.species, st.partner,
             st.shear, st.wall_shear, self._xref, self._lo, self._hi, self._len,
             self._periodic, self._nbr_start, self._nbr_list, self._nbr_slot,
-            self._chunk_bounds, ystar, gstar, beta, mu, mur, self._wall_axis,
-            self._wall_position, self._wall_sign, wy, wg, wb, wm, wr,
-            integ.clip_attraction, integ.max_overlap_fraction, self._fbuf, self._tbuf,
-            self._disp, self._status, self._drift_status)
+            self._chunk_bounds, self._law, self._uniform, self._wall_axis,
+            self._wall_position, self._wall_sign, self._wall_law, integ.clip_attraction,
+            integ.max_overlap_fraction, self._buf, self._disp, self._status,
+            self._drift_status)
 
     def compile(self) -> "Simulation":
         """Compile (or load from cache) the step loop now, without stepping (for timings)."""

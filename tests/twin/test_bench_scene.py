@@ -49,3 +49,19 @@ def test_bench_cli_json_keys(capsys):
     # After 20 steps of free fall from the lattice the top layer (k = 2, z = 2.5 s) has
     # dropped by less than 0.05 m/s * 2e-4 s + g t^2/2: H99 = top centre + R to 1e-5 m.
     assert result["h99_m"] == pytest.approx(2.5 * 0.06 / 18 + 0.0015, abs=1e-5)
+
+
+def test_bench_save_and_time_from_checkpoint(tmp_path, capsys):
+    # --save writes the bed after the run; --checkpoint times --steps more steps from it
+    # (here with another thread count), continuing the simulated time.
+    path = tmp_path / "bed.npz"
+    assert main(["bench", "--particles", "700", "--steps", "20", "--save", str(path),
+                 "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert path.exists()
+    assert main(["bench", "--checkpoint", str(path), "--steps", "10", "--threads", "2",
+                 "--json"]) == 0
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["particles"] == 700 and resumed["steps"] == 10
+    assert resumed["time_s"] == pytest.approx(first["time_s"] + 10 * 1e-5, rel=1e-12)
+    assert resumed["checkpoint"] == str(path)

@@ -17,10 +17,10 @@ def build(x, r, lo, length, periodic, skin, ncell, inv_mass=None):
     cells.wrap_positions(x, lo, length, periodic)
     cells.bin_beads(x, lo, ncell / length, ncell, cell_of, cell_count, cell_start, cell_beads)
     args = (x, r, inv_mass, cell_of, cell_start, cell_beads, ncell, length, periodic, skin)
-    cells.count_neighbours(*args, counts)
+    cells.neighbours(False, *args, start, counts)
     total = cells.prefix_sum(counts, start)
     nbr = np.zeros(total, np.int64)
-    cells.fill_neighbours(*args, start, nbr)
+    cells.neighbours(True, *args, start, nbr)
     return {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}, start, nbr
 
 
@@ -51,6 +51,36 @@ def test_half_list_equals_brute_force(periodic, rng):
     got, start, nbr = build(x, r, lo, length, periodic, skin, ncell)
     assert got == brute(x, r, length, periodic, skin)
     assert all(j > i for i, j in got)  # a half list: each pair once, in the lower row
+
+
+@pytest.mark.parametrize("cap", [64, 3])
+def test_one_pass_gather_equals_the_two_pass_list(rng, cap):
+    # gather + compact (the engine's one-pass build) gives the two-pass list entry for
+    # entry; a cap too small for some rows still counts them right (the engine then
+    # falls back to the fill pass).
+    n = 300
+    length = np.array([0.02, 0.015, 0.012])
+    periodic = np.array([True, True, False])
+    x = rng.uniform(0, 1, (n, 3)) * length
+    r = np.where(rng.uniform(size=n) < 0.5, 0.0015, 0.0006)
+    ncell = np.maximum(1, np.floor(length / (2 * r.max() + 0.0003))).astype(np.int64)
+    _, start, nbr = build(x, r, np.zeros(3), length, periodic, 0.0003, ncell)
+    cell_of, cell_count = np.zeros(n, np.int64), np.zeros(int(np.prod(ncell)), np.int64)
+    cell_start, cell_beads = np.zeros(cell_count.size + 1, np.int64), np.zeros(n, np.int64)
+    cells.bin_beads(x, np.zeros(3), ncell / length, ncell, cell_of, cell_count, cell_start,
+                    cell_beads)
+    args = (x, r, np.ones(n), cell_of, cell_start, cell_beads, ncell, length, periodic, 0.0003)
+    for gather, compact in ((cells.gather_neighbours, cells.compact_neighbours),
+                            (cells.gather_neighbours_serial, cells.compact_neighbours_serial)):
+        scratch, counts = np.zeros(n * cap, np.int64), np.zeros(n, np.int64)
+        gather(*args, scratch, counts)
+        np.testing.assert_array_equal(counts, np.diff(start))
+        if counts.max() <= cap:
+            got = np.zeros(start[-1], np.int64)
+            compact(scratch, start, got)
+            np.testing.assert_array_equal(got, nbr)
+        else:
+            assert cap == 3  # some rows of this scene have more than 3 neighbours
 
 
 def test_frozen_pairs_are_skipped(rng):

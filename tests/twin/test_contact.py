@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from twin.engine import damping_beta
-from twin.kernels.contact import hertz_mindlin
+from twin.kernels.contact import hertz_mindlin, law_row
 
 Y, G = 1.68331e7, 3.37671e6  # bench README Y*, G* of the reference material
 R, M = 0.75e-3, 7.0686e-6     # R* = R/2, m* = m/2 of two 3 mm beads
@@ -14,7 +14,8 @@ R, M = 0.75e-3, 7.0686e-6     # R* = R/2, m* = m/2 of two 3 mm beads
 def law(delta, n=(0.0, 0.0, 1.0), vr=(0.0, 0.0, 0.0), wr=(0.0, 0.0, 0.0), *, beta=0.0,
         mu=0.3, shear=None, dt=1e-6, clip=False, fn=hertz_mindlin):
     shear = np.zeros((1, 1, 3)) if shear is None else shear
-    return fn(delta, *n, *vr, *wr, R, M, Y, G, beta, mu, clip, dt, shear, 0, 0), shear
+    kn, kt, gn, gt = law_row(Y, G, beta, mu, 0.0)[:4]
+    return fn(delta, *n, *vr, *wr, R, M, kn, kt, gn, gt, mu, clip, dt, shear, 0, 0), shear
 
 
 def test_readme_constants():

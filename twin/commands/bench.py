@@ -3,6 +3,9 @@
 The scene is built exactly as ``/work/shared/bench/gen_init.py`` writes it. ``seconds``
 covers the time-step loop only (scene set-up, the first neighbour list and Numba
 compilation excluded); ``--warmup`` untimed steps first give the packed-phase figure.
+``--save PATH`` writes a checkpoint after the run and ``--checkpoint PATH`` times
+``--steps`` steps from one (e.g. the bed settled for 20,000 steps: the packed phase
+without settling again; any thread count).
 """
 from __future__ import annotations
 
@@ -25,6 +28,9 @@ def add_parser(subparsers):
     parser.add_argument("--sites", type=int, default=18,
                         help="lattice sites per box side (18 = the reference scene; more "
                         "widens the box for N up to 1e5 and beyond)")
+    parser.add_argument("--checkpoint", default=None,
+                        help="start from this checkpoint instead of the lattice")
+    parser.add_argument("--save", default=None, help="write a checkpoint after the run")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)
     return parser
@@ -44,16 +50,10 @@ def bed_measures(sim) -> tuple[float, float]:
     return h99(x[:, 2], r), phi
 
 
-def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
-              dt: float | None = None, warmup: int = 0, size_ratio: float = 1.0,
-              sites: int = 18) -> dict:
-    """Build the scene, run ``warmup`` + ``steps`` steps, time the latter; returns the JSON."""
-    import time
-
+def _check_arguments(particles, steps, threads, warmup, size_ratio):
     import numba
 
     from ..errors import SimulationError
-    from ..scenes import bidisperse_reference_scene, reference_scene
 
     for name, value, low in (("--particles", particles, 1), ("--steps", steps, 0),
                              ("--threads", threads, 1), ("--warmup", warmup, 0)):
@@ -64,38 +64,74 @@ def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
                               " Numba threads available")
     if not 0.0 < size_ratio <= 1.0:
         raise SimulationError(f"--size-ratio must be in (0, 1], got {size_ratio!r}")
+
+
+def bench_simulation(*, particles: int = 20000, threads: int = 1, dt: float | None = None,
+                     size_ratio: float = 1.0, sites: int = 18, checkpoint=None):
+    """The compiled Simulation of the (bidisperse) reference scene, or of a checkpoint."""
+    from ..engine import Simulation
+    from ..scenes import bidisperse_reference_scene, reference_scene
+
+    _check_arguments(particles, 0, threads, 0, size_ratio)
+    if checkpoint is not None:
+        return Simulation.load_checkpoint(checkpoint, threads=threads).compile()
     if dt is None:
         dt = 1e-5 * size_ratio
     if size_ratio < 1.0:
         scene = bidisperse_reference_scene(particles, size_ratio=size_ratio, dt=dt)
     else:
         scene = reference_scene(particles, dt=dt, sites=sites)
-    sim = scene.simulation(threads=threads).compile()
-    sim.run(warmup)
+    return scene.simulation(threads=threads).compile()
+
+
+def timed_run(sim, steps: int) -> dict:
+    """Run ``steps`` steps of ``sim`` and time them; returns the JSON keys of one phase."""
+    import time
+
+    rebuilds = sim.n_rebuilds
     start = time.perf_counter()
     sim.run(steps)
     seconds = time.perf_counter() - start
     h, phi = bed_measures(sim)
     et, er = sim.kinetic_energy()
     return {
-        "particles": sim.n, "steps": steps, "warmup": warmup, "threads": threads, "dt": dt,
-        "size_ratio": size_ratio, "seconds": seconds,
+        "particles": sim.n, "steps": steps, "threads": sim.integration.threads,
+        "dt": sim.integration.dt, "seconds": seconds,
         "particle_steps_per_second": sim.n * steps / seconds if seconds > 0 else 0.0,
         "time_s": sim.time, "h99_m": h, "phi_slab": phi,
         "kinetic_energy_j": et, "rotational_energy_j": er,
-        "rebuilds": sim.n_rebuilds, "sites": sites,
+        "rebuilds": sim.n_rebuilds - rebuilds,
+        "contacts": int(len(sim.contact_pairs())),
     }
+
+
+def run_bench(*, particles: int = 20000, steps: int = 20000, threads: int = 1,
+              dt: float | None = None, warmup: int = 0, size_ratio: float = 1.0,
+              sites: int = 18, checkpoint=None, save=None) -> dict:
+    """Build the scene (or load ``checkpoint``), run ``warmup`` + ``steps`` steps, time the
+    latter, optionally save a checkpoint to ``save``; returns the JSON."""
+    _check_arguments(particles, steps, threads, warmup, size_ratio)
+    sim = bench_simulation(particles=particles, threads=threads, dt=dt, size_ratio=size_ratio,
+                           sites=sites, checkpoint=checkpoint)
+    sim.run(warmup)
+    result = timed_run(sim, steps)
+    if save is not None:
+        sim.save_checkpoint(save)
+    result.update({"warmup": warmup, "size_ratio": size_ratio, "sites": sites,
+                   "checkpoint": None if checkpoint is None else str(checkpoint)})
+    return result
 
 
 def run(args) -> int:
     result = run_bench(particles=args.particles, steps=args.steps, threads=args.threads,
                        dt=args.dt, warmup=args.warmup, size_ratio=args.size_ratio,
-                       sites=args.sites)
+                       sites=args.sites, checkpoint=args.checkpoint, save=args.save)
     if args.json:
         print(json.dumps({k: (None if isinstance(v, float) and v != v else v)
                           for k, v in result.items()}))
     else:
         for key, value in result.items():
-            print(f"{key:26s} {value:.6g}" if isinstance(value, float) else f"{key:26s} {value}")
+            print(f"{key:26s} {value:.6g}" if isinstance(value, float)
+                  else f"{key:26s} {value}")
     sys.stdout.flush()
     return 0

@@ -8,10 +8,10 @@ the positions, never on the thread count.
 """
 import math
 
-from numba import njit, prange
+from numba import njit
 
-from ._jit import JIT, JIT_PARALLEL
-from .contact import JIT_INLINE, OK, OVERFLOW, min_image
+from ._jit import JIT
+from .contact import JIT_INLINE, OK, OVERFLOW, min_image, twins
 
 
 @njit(**JIT)
@@ -67,9 +67,10 @@ def bin_beads(positions, lo, inv_cell, ncell, cell_of, cell_count, cell_start, c
 
 
 @njit(**JIT_INLINE)
-def _neighbour_row(i, fill, out, base, positions, radii, inv_mass, cell_of, cell_start,
+def _neighbour_row(i, fill, out, base, cap, positions, radii, inv_mass, cell_of, cell_start,
                    cell_beads, ncell, box_len, periodic, skin):
-    """Count (fill=False) or write into out[base:] the half-list neighbours of row i."""
+    """Count the half-list neighbours of row i; with fill, write the first ``cap`` of
+    them into out[base:]."""
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     c = cell_of[i]
     cx = c % nx
@@ -107,46 +108,58 @@ def _neighbour_row(i, fill, out, base, positions, radii, inv_mass, cell_of, cell
                     dz = min_image(zi - positions[j, 2], box_len[2], periodic[2])
                     cut = ri + radii[j] + skin
                     if dx * dx + dy * dy + dz * dz < cut * cut:
-                        if fill:
+                        if fill and count < cap:
                             out[base + count] = j
                         count += 1
     return count
 
 
-@njit(**JIT_PARALLEL)
-def count_neighbours(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
-                     box_len, periodic, skin, counts):
-    """counts[i] = number of half-list neighbours of row i (owner writes, race-free)."""
-    for i in prange(positions.shape[0]):
-        counts[i] = _neighbour_row(i, False, counts, 0, positions, radii, inv_mass, cell_of,
-                                   cell_start, cell_beads, ncell, box_len, periodic, skin)
+def _make_neighbours(loop):
+    def neighbours(fill, positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
+                   box_len, periodic, skin, nbr_start, out):
+        """fill False: out[i] = number of half-list neighbours of row i (the counts);
+        fill True: write row i's neighbours into out[nbr_start[i]:nbr_start[i+1]] (the
+        list). Each row writes only its own entries: race-free."""
+        for i in loop(positions.shape[0]):
+            count = _neighbour_row(i, fill, out, nbr_start[i] if fill else 0, out.shape[0],
+                                   positions, radii, inv_mass, cell_of, cell_start,
+                                   cell_beads, ncell, box_len, periodic, skin)
+            if not fill:
+                out[i] = count
+    return neighbours
 
 
-@njit(**JIT)
-def count_neighbours_serial(positions, radii, inv_mass, cell_of, cell_start, cell_beads,
-                            ncell, box_len, periodic, skin, counts):
-    """:func:`count_neighbours` without threads."""
-    for i in range(positions.shape[0]):
-        counts[i] = _neighbour_row(i, False, counts, 0, positions, radii, inv_mass, cell_of,
-                                   cell_start, cell_beads, ncell, box_len, periodic, skin)
+def _make_gather(loop):
+    def gather_neighbours(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
+                          box_len, periodic, skin, scratch, counts):
+        """One pass for counts and list: counts[i] = number of half-list neighbours of row
+        i, the first cap of them in scratch[i * cap:] (cap = scratch.size // N). A row
+        with counts[i] > cap needs :func:`neighbours` (fill) for its list."""
+        cap = scratch.shape[0] // positions.shape[0]
+        for i in loop(positions.shape[0]):
+            counts[i] = _neighbour_row(i, True, scratch, i * cap, cap, positions, radii,
+                                       inv_mass, cell_of, cell_start, cell_beads, ncell,
+                                       box_len, periodic, skin)
+    return gather_neighbours
 
 
-@njit(**JIT_PARALLEL)
-def fill_neighbours(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
-                    box_len, periodic, skin, nbr_start, nbr_list):
-    """Write row i's neighbours into nbr_list[nbr_start[i]:nbr_start[i+1]]."""
-    for i in prange(positions.shape[0]):
-        _neighbour_row(i, True, nbr_list, nbr_start[i], positions, radii, inv_mass, cell_of,
-                       cell_start, cell_beads, ncell, box_len, periodic, skin)
+def _make_compact(loop):
+    def compact_neighbours(scratch, nbr_start, nbr_list):
+        """Copy the rows gathered by :func:`gather_neighbours` (all within cap) into the
+        list: nbr_list[nbr_start[i] + k] = scratch[i * cap + k]."""
+        n = nbr_start.shape[0] - 1
+        cap = scratch.shape[0] // n
+        for i in loop(n):
+            for k in range(nbr_start[i + 1] - nbr_start[i]):
+                nbr_list[nbr_start[i] + k] = scratch[i * cap + k]
+    return compact_neighbours
 
 
-@njit(**JIT)
-def fill_neighbours_serial(positions, radii, inv_mass, cell_of, cell_start, cell_beads, ncell,
-                           box_len, periodic, skin, nbr_start, nbr_list):
-    """:func:`fill_neighbours` without threads."""
-    for i in range(positions.shape[0]):
-        _neighbour_row(i, True, nbr_list, nbr_start[i], positions, radii, inv_mass, cell_of,
-                       cell_start, cell_beads, ncell, box_len, periodic, skin)
+#: :func:`neighbours`, :func:`gather_neighbours`, :func:`compact_neighbours`: threaded and
+#: without threads (the same list: each row is written in one fixed order)
+neighbours, neighbours_serial = twins(_make_neighbours)
+gather_neighbours, gather_neighbours_serial = twins(_make_gather)
+compact_neighbours, compact_neighbours_serial = twins(_make_compact)
 
 
 @njit(**JIT)
@@ -206,19 +219,18 @@ def _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot):
             shear[i, k, 2] = 0.0
 
 
-@njit(**JIT_PARALLEL)
-def attach_history(nbr_start, nbr_list, partner, shear, nbr_slot):
-    """Point each list entry at its history slot (-1 if none) and free the slots of pairs
-    that left the list (they cannot be in contact: the skin is larger than one step)."""
-    for i in prange(nbr_start.shape[0] - 1):
-        _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot)
+def _make_attach_history(loop):
+    def attach_history(nbr_start, nbr_list, partner, shear, nbr_slot):
+        """Point each list entry at its history slot (-1 if none) and free the slots of
+        pairs that left the list (they cannot be in contact: the skin is larger than one
+        step)."""
+        for i in loop(nbr_start.shape[0] - 1):
+            _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot)
+    return attach_history
 
 
-@njit(**JIT)
-def attach_history_serial(nbr_start, nbr_list, partner, shear, nbr_slot):
-    """:func:`attach_history` without threads."""
-    for i in range(nbr_start.shape[0] - 1):
-        _attach_row(i, nbr_start, nbr_list, partner, shear, nbr_slot)
+#: :func:`attach_history` threaded and without threads
+attach_history, attach_history_serial = twins(_make_attach_history)
 
 
 @njit(**JIT)

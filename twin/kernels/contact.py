@@ -32,26 +32,50 @@ OVERLAP = 2
 COINCIDENT = 3
 
 
+# columns of a law table (S, S, LAW_COLUMNS) / (W, S, LAW_COLUMNS): everything of a contact
+# that depends on the two materials only, computed once (see :func:`law_row`)
+KN, KT, GN, GT, MU, MU_ROLL, REFF, MEFF = range(8)
+LAW_COLUMNS = 8
+
+
+def law_row(ystar, gstar, beta, mu, mu_roll, reff=0.0, meff=0.0):
+    """One row of a law table from Y*, G* [Pa], beta, mu, mu_r [-] (and R* [m], m* [kg]
+    when every pair of the two species has the same ones; else 0).
+
+    k_n = KN sqrt(R* d), k_t = KT sqrt(R* d), gamma_{n,t} = G{N,T} sqrt(sqrt(R* d) m*):
+    KN = 4/3 Y*, KT = 8 G*, GN = -2 sqrt(5/6) beta sqrt(2 Y*), GT = -2 sqrt(5/6) beta sqrt(8 G*)
+    (the README's gamma = -2 sqrt(5/6) beta sqrt(S m*) with S_n = 2 Y* sqrt(R* d), S_t = k_t).
+    """
+    row = [0.0] * LAW_COLUMNS
+    row[KN] = 4.0 / 3.0 * ystar
+    row[KT] = 8.0 * gstar
+    row[GN] = -2.0 * SQRT_FIVE_SIXTHS * beta * math.sqrt(2.0 * ystar)
+    row[GT] = -2.0 * SQRT_FIVE_SIXTHS * beta * math.sqrt(8.0 * gstar)
+    row[MU], row[MU_ROLL], row[REFF], row[MEFF] = mu, mu_roll, reff, meff
+    return row
+
+
 @njit(**JIT_INLINE)
 def hertz_mindlin(delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
-                  ystar, gstar, beta, mu, clip, dt, shear, row, slot):
+                  kn_c, kt_c, gn_c, gt_c, mu, clip, dt, shear, row, slot):
     """Force on bead i [N] and the torque direction n x F_t [N] of one contact.
 
     delta : overlap [m] > 0; (nx, ny, nz) unit normal from j to i; (vrx, vry, vrz) relative
     velocity v_i - v_j [m/s]; (wrx, wry, wrz) = (R_i - d/2) w_i + (R_j - d/2) w_j [m/s]
-    (the wall: only the bead term); reff R* [m], meff m* [kg]; ystar Y*, gstar G* [Pa];
-    beta [-]; mu [-]; clip: clip F_n at 0; dt [s]. ``shear[row, slot]`` (3,) is the spring
-    xi [m], updated in place. Returns (fx, fy, fz, tx, ty, tz, fn) with t = n x F_t, so
-    the torque on i is -(R_i - d/2) t and on j -(R_j - d/2) t; fn the normal force [N].
+    (the wall: only the bead term); reff R* [m], meff m* [kg]; kn_c, kt_c, gn_c, gt_c the
+    material constants of :func:`law_row`; mu [-]; clip: clip F_n at 0; dt [s].
+    ``shear[row, slot]`` (3,) is the spring xi [m], updated in place. Returns
+    (fx, fy, fz, tx, ty, tz, fn) with t = n x F_t, so the torque on i is -(R_i - d/2) t
+    and on j -(R_j - d/2) t; fn the normal force [N].
+    Three square roots per sticking contact (sqrt(R* d), the damping's sqrt, none for
+    |xi|: the Coulomb test compares squares), a fourth and one division when it slides.
     """
     sqrtval = math.sqrt(reff * delta)
-    sn = 2.0 * ystar * sqrtval
-    kt = 8.0 * gstar * sqrtval
-    kn = 4.0 / 3.0 * ystar * sqrtval
-    gamman = -2.0 * SQRT_FIVE_SIXTHS * beta * math.sqrt(sn * meff)
-    gammat = -2.0 * SQRT_FIVE_SIXTHS * beta * math.sqrt(kt * meff)
+    kn = kn_c * sqrtval
+    kt = kt_c * sqrtval
+    root = math.sqrt(sqrtval * meff)
     vn = vrx * nx + vry * ny + vrz * nz
-    fn = kn * delta - gamman * vn
+    fn = kn * delta - gn_c * root * vn
     if clip and fn < 0.0:
         fn = 0.0
     vtx = vrx - vn * nx
@@ -67,29 +91,21 @@ def hertz_mindlin(delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
     s0 -= rsht * nx
     s1 -= rsht * ny
     s2 -= rsht * nz
-    shrmag = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-    ftx = -(kt * s0)
-    fty = -(kt * s1)
-    ftz = -(kt * s2)
-    ft_shear = kt * shrmag
+    shrsq = s0 * s0 + s1 * s1 + s2 * s2
     ft_friction = mu * abs(fn)
-    if ft_shear > ft_friction:
-        if shrmag != 0.0:
-            ratio = ft_friction / ft_shear
-            ftx *= ratio
-            fty *= ratio
-            ftz *= ratio
-            s0 = -ftx / kt
-            s1 = -fty / kt
-            s2 = -ftz / kt
-        else:
-            ftx = 0.0
-            fty = 0.0
-            ftz = 0.0
+    if kt * kt * shrsq > ft_friction * ft_friction:  # |F_t| = kt |xi| > mu |F_n|: slides
+        ratio = ft_friction / (kt * math.sqrt(shrsq))
+        s0 *= ratio  # xi = -F_t / k_t
+        s1 *= ratio
+        s2 *= ratio
+        ftx = -(kt * s0)
+        fty = -(kt * s1)
+        ftz = -(kt * s2)
     else:
-        ftx -= gammat * vtrx
-        fty -= gammat * vtry
-        ftz -= gammat * vtrz
+        gammat = gt_c * root
+        ftx = -(kt * s0) - gammat * vtrx
+        fty = -(kt * s1) - gammat * vtry
+        ftz = -(kt * s2) - gammat * vtrz
     shear[row, slot, 0] = s0
     shear[row, slot, 1] = s1
     shear[row, slot, 2] = s2
@@ -120,10 +136,9 @@ def min_image(d, length, periodic):
 
 @njit(**JIT_INLINE)
 def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, species,
-               nbr_start, nbr_list, nbr_slot, partner, shear, box_len, periodic,
-               ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
-               fbuf, tbuf, status):
-    """Pair forces of the rows [lo, hi) of the half list into fbuf/tbuf (N, 3)."""
+               nbr_start, nbr_list, nbr_slot, partner, shear, box_len, periodic, law,
+               uniform, clip, dt, max_overlap_fraction, buf, status):
+    """Pair forces of the rows [lo, hi) of the half list into buf (N, 6): force, torque."""
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
     k_max = partner.shape[1]
@@ -135,8 +150,6 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
         wix, wiy, wiz = omegas[i, 0], omegas[i, 1], omegas[i, 2]
         ri = radii[i]
         si = species[i]
-        mi = mass[i]
-        frozen_i = inv_mass[i] == 0.0
         fix = fiy = fiz = tix = tiy = tiz = 0.0
         for e in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr_list[e]
@@ -185,91 +198,87 @@ def _pair_rows(lo, hi, positions, velocities, omegas, radii, mass, inv_mass, spe
             vrx = vix - velocities[j, 0]
             vry = viy - velocities[j, 1]
             vrz = viz - velocities[j, 2]
-            if inv_mass[j] == 0.0:
-                meff = mi
-            elif frozen_i:
-                meff = mass[j]
-            else:
-                meff = mi * mass[j] / (mi + mass[j])
-            reff = ri * rj / radsum
             sj = species[j]
+            if uniform:  # one radius and mass per species, no frozen beads: tabled R*, m*
+                reff = law[si, sj, REFF]
+                meff = law[si, sj, MEFF]
+            else:
+                reff = ri * rj / radsum
+                mi, mj = mass[i], mass[j]
+                if inv_mass[j] == 0.0:
+                    meff = mi
+                elif inv_mass[i] == 0.0:
+                    meff = mj
+                else:
+                    meff = mi * mj / (mi + mj)
             fx, fy, fz, tx, ty, tz, fn = hertz_mindlin(
                 delta, nx, ny, nz, vrx, vry, vrz, wrx, wry, wrz, reff, meff,
-                ystar[si, sj], gstar[si, sj], beta[si, sj], mu[si, sj], clip, dt,
-                shear, i, slot)
+                law[si, sj, KN], law[si, sj, KT], law[si, sj, GN], law[si, sj, GT],
+                law[si, sj, MU], clip, dt, shear, i, slot)
             fix += fx
             fiy += fy
             fiz += fz
-            fbuf[j, 0] -= fx
-            fbuf[j, 1] -= fy
-            fbuf[j, 2] -= fz
             tix -= cri * tx
             tiy -= cri * ty
             tiz -= cri * tz
-            tbuf[j, 0] -= crj * tx
-            tbuf[j, 1] -= crj * ty
-            tbuf[j, 2] -= crj * tz
-            mur = mu_roll[si, sj]
+            bx = -(crj * tx)
+            by = -(crj * ty)
+            bz = -(crj * tz)
+            mur = law[si, sj, MU_ROLL]
             if mur > 0.0:
                 rx, ry, rz = rolling_torque(mur, reff, fn, wix - wjx, wiy - wjy, wiz - wjz)
                 tix += rx
                 tiy += ry
                 tiz += rz
-                tbuf[j, 0] -= rx
-                tbuf[j, 1] -= ry
-                tbuf[j, 2] -= rz
-        fbuf[i, 0] += fix
-        fbuf[i, 1] += fiy
-        fbuf[i, 2] += fiz
-        tbuf[i, 0] += tix
-        tbuf[i, 1] += tiy
-        tbuf[i, 2] += tiz
+                bx -= rx
+                by -= ry
+                bz -= rz
+            buf[j, 0] -= fx
+            buf[j, 1] -= fy
+            buf[j, 2] -= fz
+            buf[j, 3] += bx
+            buf[j, 4] += by
+            buf[j, 5] += bz
+        buf[i, 0] += fix
+        buf[i, 1] += fiy
+        buf[i, 2] += fiz
+        buf[i, 3] += tix
+        buf[i, 4] += tiy
+        buf[i, 5] += tiz
 
 
-@njit(**JIT_INLINE)
-def _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
-                nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic, ystar,
-                gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf, tbuf, status):
-    fb = fbuf[c]
-    tb = tbuf[c]
-    for i in range(chunk_bounds[c, 0], chunk_bounds[c, 2]):
-        for a in range(3):
-            fb[i, a] = 0.0
-            tb[i, a] = 0.0
-    _pair_rows(chunk_bounds[c, 0], chunk_bounds[c, 1], positions, velocities, omegas, radii,
-               mass, inv_mass, species, nbr_start, nbr_list, nbr_slot, partner, shear,
-               box_len, periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
-               max_overlap_fraction, fb, tb, status[c])
+def twins(make):
+    """(threaded, serial) kernels compiled from one body: ``make(loop)`` returns the
+    function, whose chunk loop is ``for c in loop(...)`` (prange, or range). The closure
+    over ``loop`` gives the two their own Numba cache entries."""
+    return njit(**JIT_PARALLEL)(make(prange)), njit(**JIT)(make(range))
 
 
-@njit(**JIT_PARALLEL)
-def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
-                nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
-                ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
-                fbuf, tbuf, status):
-    """All pair forces of a half Verlet list, one force buffer per chunk of rows.
+def _make_pair_forces(loop):
+    def pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
+                    nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic, law,
+                    uniform, clip, dt, max_overlap_fraction, buf, status):
+        """All pair forces of a half Verlet list, one force/torque buffer per chunk of rows.
 
-    Chunk c handles rows chunk_bounds[c, 0]..chunk_bounds[c, 1] and writes only rows
-    [chunk_bounds[c, 0], chunk_bounds[c, 2]) of fbuf[c], tbuf[c] (C, N, 3) and the history
-    rows it owns, so the threads never race and the result depends on the chunk count only.
-    status (C, 3) int64: first trouble per chunk.
-    Tables ystar, gstar, beta, mu, mu_roll are (S, S); periodic (3,) bool; box_len (3,) [m].
-    """
-    for c in prange(chunk_bounds.shape[0]):
-        _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
-                    nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
-                    periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
-                    fbuf, tbuf, status)
+        Chunk c handles rows chunk_bounds[c, 0]..chunk_bounds[c, 1] and writes only rows
+        [chunk_bounds[c, 0], chunk_bounds[c, 2]) of buf[c] (C, N, 6: force [N], torque
+        [N m]) and the history rows it owns, so the threads never race and the result
+        depends on the chunk count only. status (C, 3) int64: first trouble per chunk.
+        law (S, S, LAW_COLUMNS) per species pair (:func:`law_row`); uniform: R*, m* are
+        tabled (one radius and mass per species, no frozen bead); periodic (3,) bool;
+        box_len (3,) [m].
+        """
+        for c in loop(chunk_bounds.shape[0]):
+            b = buf[c]
+            for i in range(chunk_bounds[c, 0], chunk_bounds[c, 2]):
+                for a in range(6):
+                    b[i, a] = 0.0
+            _pair_rows(chunk_bounds[c, 0], chunk_bounds[c, 1], positions, velocities, omegas,
+                       radii, mass, inv_mass, species, nbr_start, nbr_list, nbr_slot, partner,
+                       shear, box_len, periodic, law, uniform, clip, dt, max_overlap_fraction,
+                       b, status[c])
+    return pair_forces
 
 
-@njit(**JIT)
-def pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species,
-                       nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
-                       periodic, ystar, gstar, beta, mu, mu_roll, clip, dt,
-                       max_overlap_fraction, fbuf, tbuf, status):
-    """:func:`pair_forces` without threads (same chunks, same result bit for bit)."""
-    for c in range(chunk_bounds.shape[0]):
-        _pair_chunk(c, positions, velocities, omegas, radii, mass, inv_mass, species,
-                    nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
-                    periodic, ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction,
-                    fbuf, tbuf, status)
+#: :func:`pair_forces` threaded, and without threads (same chunks, same result bit for bit)
+pair_forces, pair_forces_serial = twins(_make_pair_forces)

@@ -7,16 +7,16 @@ One step n -> n+1 is
     v(n+1) = v(n+1/2) + dt/2 F(n+1)/m,  w(n+1) = w(n+1/2) + dt/2 T(n+1)/I
 
 (bench README, pitfall 5): damping forces and the spring increment see half-step velocities.
-:func:`kick_drift` is the first line; :func:`finish_step` sums the per-chunk pair forces,
-adds wall forces and gravity, and applies the second kick. Rows are processed in fixed
+:func:`kick_drift` is the first line; :func:`finish` sums the per-chunk pair forces, adds
+wall forces and gravity, and applies the second kick (fused with the next first line). Rows are processed in fixed
 contiguous chunks, so results depend on the chunk count, not on thread scheduling.
 """
 import math
 
-from numba import njit, prange
+from numba import njit
 
-from ._jit import JIT, JIT_PARALLEL
-from .contact import JIT_INLINE, pair_forces, pair_forces_serial
+from ._jit import JIT
+from .contact import JIT_INLINE, pair_forces, pair_forces_serial, twins
 from .walls import bead_wall_forces
 
 OK = 0
@@ -83,38 +83,35 @@ def _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv
         status[c, 0], status[c, 1], status[c, 2] = bad_code, bad, bad_axis
 
 
-@njit(**JIT_PARALLEL)
-def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
-               xref, lo, hi, periodic, max_disp_sq, status):
-    """Half kick and drift in place; max_disp_sq[c] = largest |x - xref|^2 [m^2] of chunk c.
+def _make_kick_drift(loop):
+    def kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
+                   xref, lo, hi, periodic, max_disp_sq, status):
+        """Half kick and drift in place; max_disp_sq[c] = largest |x - xref|^2 [m^2] of
+        chunk c.
 
-    status (C, 3) int64 per chunk: (NON_FINITE, row, axis) or (OUTSIDE, row, axis) for the
-    first bad bead (a bead centre outside [lo, hi] on a non-periodic axis).
-    """
-    for c in prange(max_disp_sq.shape[0]):
-        _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
-                          inv_inertia, xref, lo, hi, periodic, max_disp_sq, status)
+        status (C, 3) int64 per chunk: (NON_FINITE, row, axis) or (OUTSIDE, row, axis) for
+        the first bad bead (a bead centre outside [lo, hi] on a non-periodic axis).
+        """
+        for c in loop(max_disp_sq.shape[0]):
+            _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
+                              inv_inertia, xref, lo, hi, periodic, max_disp_sq, status)
+    return kick_drift
 
 
-@njit(**JIT)
-def kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass,
-                      inv_inertia, xref, lo, hi, periodic, max_disp_sq, status):
-    """:func:`kick_drift` without threads."""
-    for c in range(max_disp_sq.shape[0]):
-        _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
-                          inv_inertia, xref, lo, hi, periodic, max_disp_sq, status)
+#: :func:`kick_drift` threaded and without threads (same chunks, same result)
+kick_drift, kick_drift_serial = twins(_make_kick_drift)
 
 
 @njit(**JIT_INLINE)
-def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
+def _finish_chunk(c, dt, gravity, buf, chunk_bounds, positions, velocities, omegas,
                   forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
-                  wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                  wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, fused):
+                  wall_position, wall_sign, wall_law, clip, max_overlap_fraction, wall_shear,
+                  status, fused):
     # fused = (drift, xref, lo, hi, periodic, max_disp_sq, drift_status): one tuple, as a
     # call with more than 30 arguments compiles to f(*args), which Numba cannot inline
     drift, xref, lo, hi, periodic, max_disp_sq, drift_status = fused
     n = positions.shape[0]
-    n_buf = fbuf.shape[0]
+    n_buf = buf.shape[0]
     if drift:  # (a local running max here is mis-compiled inside prange: keep it in memory)
         max_disp_sq[c] = 0.0
     check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
@@ -130,18 +127,18 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocitie
         for b in range(n_buf):
             if i < chunk_bounds[b, 0] or i >= chunk_bounds[b, 2]:
                 continue  # pair chunk b never touches row i (its buffer is stale there)
-            fx += fbuf[b, i, 0]
-            fy += fbuf[b, i, 1]
-            fz += fbuf[b, i, 2]
-            tx += tbuf[b, i, 0]
-            ty += tbuf[b, i, 1]
-            tz += tbuf[b, i, 2]
+            fx += buf[b, i, 0]
+            fy += buf[b, i, 1]
+            fz += buf[b, i, 2]
+            tx += buf[b, i, 3]
+            ty += buf[b, i, 4]
+            tz += buf[b, i, 5]
         im = inv_mass[i]
         if im != 0.0:
             wx, wy, wz, wtx, wty, wtz = bead_wall_forces(
                 i, positions, velocities, omegas, radii, mass, species, wall_axis,
-                wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status_c)
+                wall_position, wall_sign, wall_law, clip, dt, max_overlap_fraction,
+                wall_shear, status_c)
             m = mass[i]
             fx += wx + m * gx
             fy += wy + m * gy
@@ -205,71 +202,31 @@ def _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocitie
                     drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 2
 
 
-@njit(**JIT_PARALLEL)
-def finish_step(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas, forces,
-                torques, radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
-                wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu, wall_mu_roll, clip,
-                max_overlap_fraction, wall_shear, status):
-    """F(n+1) = sum of pair buffers + walls + m g; then the second half kick, in place.
+def _make_finish(loop):
+    def finish(dt, gravity, buf, chunk_bounds, positions, velocities, omegas, forces, torques,
+               radii, mass, inv_mass, inv_inertia, species, wall_axis, wall_position,
+               wall_sign, wall_law, clip, max_overlap_fraction, wall_shear, status, fused):
+        """F(n+1) = sum of pair buffers + walls + m g; then the second half kick, in place.
 
-    gravity (3,) [m/s^2]; fbuf, tbuf (C, N, 3) per-chunk pair forces [N] / torques [N m],
-    valid on rows chunk_bounds[c, 0] <= i < chunk_bounds[c, 2] (see pair_forces);
-    status (C, 3) as in :func:`kick_drift` plus OVERLAP from the walls.
-    """
-    for c in prange(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
-                      (False, positions, gravity, gravity, species, gravity, status))
-
-
-@njit(**JIT)
-def finish_step_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                       forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
-                       wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                       wall_mu_roll, clip, max_overlap_fraction, wall_shear, status):
-    """:func:`finish_step` without threads."""
-    for c in range(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
-                      (False, positions, gravity, gravity, species, gravity, status))
+        gravity (3,) [m/s^2]; buf (C, N, 6) per-chunk pair forces [N] and torques [N m],
+        valid on rows chunk_bounds[c, 0] <= i < chunk_bounds[c, 2] (see pair_forces);
+        wall_law (W, S, LAW_COLUMNS); status (C, 3) as in :func:`kick_drift` plus OVERLAP
+        from the walls. ``fused`` = (drift, xref, lo, hi, periodic, max_disp_sq,
+        drift_status): with drift True the next step's :func:`kick_drift` is fused in (one
+        pass over the beads instead of two, the same operations in the same order, so bit
+        for bit the same); finish guards go to status (that chunk then stops drifting),
+        drift guards to drift_status. With drift False the other members are ignored.
+        """
+        for c in loop(status.shape[0]):
+            _finish_chunk(c, dt, gravity, buf, chunk_bounds, positions, velocities, omegas,
+                          forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                          wall_axis, wall_position, wall_sign, wall_law, clip,
+                          max_overlap_fraction, wall_shear, status, fused)
+    return finish
 
 
-@njit(**JIT_PARALLEL)
-def finish_drift(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas, forces,
-                 torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
-                 wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                 wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo, hi,
-                 periodic, max_disp_sq, drift_status):
-    """:func:`finish_step` fused with the next step's :func:`kick_drift` (one pass over
-    the beads instead of two; the same operations in the same order, so bit for bit the
-    same). Finish guards go to status (that chunk then stops drifting), drift guards to
-    drift_status; max_disp_sq as in :func:`kick_drift`."""
-    for c in prange(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
-                      (True, xref, lo, hi, periodic, max_disp_sq, drift_status))
-
-
-@njit(**JIT)
-def finish_drift_serial(dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                        forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                        wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
-                        wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
-                        wall_shear, status, xref, lo, hi, periodic, max_disp_sq,
-                        drift_status):
-    """:func:`finish_drift` without threads."""
-    for c in range(status.shape[0]):
-        _finish_chunk(c, dt, gravity, fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                      forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                      wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                      wall_mu, wall_mu_roll, clip, max_overlap_fraction, wall_shear, status,
-                      (True, xref, lo, hi, periodic, max_disp_sq, drift_status))
+#: :func:`finish` threaded and without threads
+finish, finish_serial = twins(_make_finish)
 
 
 @njit(**JIT)
@@ -309,111 +266,64 @@ def _worst(values):
 
 
 @njit(**JIT)
-def advance_serial(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions, velocities,
-                   omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                   partner, shear, wall_shear, xref, lo, hi, box_len, periodic, nbr_start,
-                   nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu, mu_roll,
-                   wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                   wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf, disp,
-                   status, drift_status):
+def advance(threaded, n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions,
+            velocities, omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+            partner, shear, wall_shear, xref, lo, hi, box_len, periodic, nbr_start, nbr_list,
+            nbr_slot, chunk_bounds, law, uniform, wall_axis, wall_position, wall_sign,
+            wall_law, clip, max_overlap_fraction, buf, disp, status, drift_status):
     """Up to n_steps velocity-Verlet steps in one call (no Python between steps).
 
-    gravity_steps (n_steps, 3): g at the end of each step [m/s^2]. mid_step: the first
-    step's drift is already done (resume after a list rebuild). Returns (steps_done, code):
-    code 0 all done; NEED_REBUILD: a bead moved more than skin/2 — the drift of step
-    steps_done + 1 is done, its forces are pending; GUARD: status holds the trouble.
-    Every step but the last finishes with :func:`finish_drift` (second kick fused with
-    the next step's first kick and drift); drift_status (C, 3) is its scratch.
+    threaded: the threaded kernels (else their serial twins: no thread-pool overhead, the
+    same results for the same chunk count). gravity_steps (n_steps, 3): g at the end of
+    each step [m/s^2]. mid_step: the first step's drift is already done (resume after a
+    list rebuild). Returns (steps_done, code): code 0 all done; NEED_REBUILD: a bead moved
+    more than skin/2 — the drift of step steps_done + 1 is done, its forces are pending;
+    GUARD: status holds the trouble. Every step but the last finishes with the second kick
+    fused with the next step's first kick and drift; drift_status (C, 3) is its scratch.
     """
     done = 0
     drifted = mid_step
     for s in range(n_steps):
         if not drifted:
-            kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
-                             xref, lo, hi, periodic, disp, status)
+            if threaded:
+                kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass,
+                           inv_inertia, xref, lo, hi, periodic, disp, status)
+            else:
+                kick_drift_serial(dt, positions, velocities, omegas, forces, torques, inv_mass,
+                                  inv_inertia, xref, lo, hi, periodic, disp, status)
             if _tripped(status):
                 return done, GUARD
             if _worst(disp) > half_skin_sq:
                 return done, NEED_REBUILD
         drifted = False
-        pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
-                          nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
-                          ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf,
-                          tbuf, status)
+        if threaded:
+            pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species,
+                        nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len,
+                        periodic, law, uniform, clip, dt, max_overlap_fraction, buf, status)
+        else:
+            pair_forces_serial(positions, velocities, omegas, radii, mass, inv_mass, species,
+                               nbr_start, nbr_list, nbr_slot, chunk_bounds, partner, shear,
+                               box_len, periodic, law, uniform, clip, dt,
+                               max_overlap_fraction, buf, status)
         if _tripped(status):
             return done, GUARD
-        if s == n_steps - 1:
-            finish_step_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities,
-                              omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                              wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
-                              wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
-                              wall_shear, status)
-            if _tripped(status):
-                return done, GUARD
-            done += 1
-            break
-        finish_drift_serial(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                           forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
-                           wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                           wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo,
-                           hi, periodic, disp, drift_status)
-        if _tripped(status):
-            return done, GUARD
-        done += 1
-        drifted = True
-        if _tripped(drift_status):
-            status[:, :] = drift_status
-            drift_status[:, :] = 0
-            return done, GUARD
-        if _worst(disp) > half_skin_sq:
-            return done, NEED_REBUILD
-    return done, OK
-
-
-@njit(**JIT)
-def advance_threaded(n_steps, mid_step, dt, gravity_steps, half_skin_sq, positions, velocities,
-                     omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                     partner, shear, wall_shear, xref, lo, hi, box_len, periodic, nbr_start,
-                     nbr_list, nbr_slot, chunk_bounds, ystar, gstar, beta, mu, mu_roll,
-                     wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta,
-                     wall_mu, wall_mu_roll, clip, max_overlap_fraction, fbuf, tbuf, disp,
-                     status, drift_status):
-    """:func:`advance_serial` with the threaded kernels (the same loop, kept in step)."""
-    done = 0
-    drifted = mid_step
-    for s in range(n_steps):
-        if not drifted:
-            kick_drift(dt, positions, velocities, omegas, forces, torques, inv_mass, inv_inertia,
-                      xref, lo, hi, periodic, disp, status)
-            if _tripped(status):
-                return done, GUARD
-            if _worst(disp) > half_skin_sq:
-                return done, NEED_REBUILD
-        drifted = False
-        pair_forces(positions, velocities, omegas, radii, mass, inv_mass, species, nbr_start,
-                   nbr_list, nbr_slot, chunk_bounds, partner, shear, box_len, periodic,
-                   ystar, gstar, beta, mu, mu_roll, clip, dt, max_overlap_fraction, fbuf,
-                   tbuf, status)
-        if _tripped(status):
-            return done, GUARD
-        if s == n_steps - 1:
-            finish_step(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities,
-                       omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
-                       wall_axis, wall_position, wall_sign, wall_ystar, wall_gstar,
-                       wall_beta, wall_mu, wall_mu_roll, clip, max_overlap_fraction,
-                       wall_shear, status)
-            if _tripped(status):
-                return done, GUARD
-            done += 1
-            break
-        finish_drift(dt, gravity_steps[s], fbuf, tbuf, chunk_bounds, positions, velocities, omegas,
-                    forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
-                    wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                    wall_mu_roll, clip, max_overlap_fraction, wall_shear, status, xref, lo,
-                    hi, periodic, disp, drift_status)
+        last = s == n_steps - 1
+        if threaded:
+            finish(dt, gravity_steps[s], buf, chunk_bounds, positions, velocities, omegas,
+                   forces, torques, radii, mass, inv_mass, inv_inertia, species, wall_axis,
+                   wall_position, wall_sign, wall_law, clip, max_overlap_fraction, wall_shear,
+                   status, (not last, xref, lo, hi, periodic, disp, drift_status))
+        else:
+            finish_serial(dt, gravity_steps[s], buf, chunk_bounds, positions, velocities,
+                          omegas, forces, torques, radii, mass, inv_mass, inv_inertia, species,
+                          wall_axis, wall_position, wall_sign, wall_law, clip,
+                          max_overlap_fraction, wall_shear, status,
+                          (not last, xref, lo, hi, periodic, disp, drift_status))
         if _tripped(status):
             return done, GUARD
         done += 1
+        if last:
+            break
         drifted = True
         if _tripped(drift_status):
             status[:, :] = drift_status

@@ -11,17 +11,19 @@ ordinary beads for the pair kernel; see :func:`twin.scenes.frozen_bead_layer`.
 """
 from numba import njit
 
-from .contact import JIT_INLINE, OK, OVERLAP, hertz_mindlin, rolling_torque
+from .contact import GN, GT, JIT_INLINE, KN, KT, MU, MU_ROLL, OK, OVERLAP, hertz_mindlin, rolling_torque
 
 
 @njit(**JIT_INLINE)
 def bead_wall_forces(i, positions, velocities, omegas, radii, mass, species, wall_axis,
-                     wall_position, wall_sign, wall_ystar, wall_gstar, wall_beta, wall_mu,
-                     wall_mu_roll, clip, dt, max_overlap_fraction, wall_shear, status):
+                     wall_position, wall_sign, wall_law, clip, dt, max_overlap_fraction,
+                     wall_shear, status):
     """Total wall force [N] and torque [N m] on bead i, updating its wall history.
 
     wall_axis (W,) int64; wall_position (W,) [m]; wall_sign (W,) float64 (+1/-1);
-    tables (W, S): Y* [Pa], G* [Pa], beta [-], mu [-], mu_r [-]; wall_shear (N, W, 3) [m];
+    wall_law (W, S, LAW_COLUMNS): the law table of wall w against species s
+    (:func:`twin.kernels.contact.law_row`; R* = R and m* = m come from the bead);
+    wall_shear (N, W, 3) [m];
     status (3,) int64 receives OVERLAP on a too-deep contact. Returns (fx, fy, fz, tx, ty, tz).
     """
     fx = fy = fz = tx = ty = tz = 0.0
@@ -46,15 +48,15 @@ def bead_wall_forces(i, positions, velocities, omegas, radii, mass, species, wal
         fxw, fyw, fzw, txw, tyw, tzw, fn = hertz_mindlin(
             delta, nx, ny, nz, velocities[i, 0], velocities[i, 1], velocities[i, 2],
             cr * omegas[i, 0], cr * omegas[i, 1], cr * omegas[i, 2], r, mass[i],
-            wall_ystar[w, s], wall_gstar[w, s], wall_beta[w, s], wall_mu[w, s], clip, dt,
-            wall_shear, i, w)
+            wall_law[w, s, KN], wall_law[w, s, KT], wall_law[w, s, GN], wall_law[w, s, GT],
+            wall_law[w, s, MU], clip, dt, wall_shear, i, w)
         fx += fxw
         fy += fyw
         fz += fzw
         tx -= cr * txw
         ty -= cr * tyw
         tz -= cr * tzw
-        mur = wall_mu_roll[w, s]
+        mur = wall_law[w, s, MU_ROLL]
         if mur > 0.0:
             rx, ry, rz = rolling_torque(mur, r, fn, omegas[i, 0], omegas[i, 1], omegas[i, 2])
             tx += rx
