@@ -1,5 +1,6 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
-count them per cell in one pass.
+count them per cell in one pass (:func:`classify_tube`); per-segment standard deviations of
+the tube finder's side profiles (:func:`segment_std`); the colour LUT (:func:`build_lut`).
 
 Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
 the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
