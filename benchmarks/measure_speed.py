@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -47,6 +48,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
     from rockrotate.measure import measure_image
     from rockrotate.painter import paint_tube
 
+    load_before = os.getloadavg()[0]
     start = time.perf_counter()
     painted = paint_tube(seed=seed, pattern=pattern, length_px=WIDTH - 2 * MARGIN,
                          height_px=HEIGHT - 2 * MARGIN, margin_px=MARGIN)
@@ -93,7 +95,8 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                            fraction_a=truth.fraction_a, cells_used=truth.cells_used),
                 paint_seconds=paint_s, imread_seconds=imread_s, array_seconds=array_s,
                 measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
-                target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows)
+                target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows,
+                load_average=[load_before, os.getloadavg()[0]])
 
 
 def format_report(figures: dict) -> str:
@@ -107,6 +110,8 @@ def format_report(figures: dict) -> str:
         f"  cells {tr['cells_used']}",
         f"timing  best of {figures['repeats']}; painting took {figures['paint_seconds']:.2f} s"
         " (not timed below)",
+        f"load    1-minute load average {figures['load_average'][0]:.2f} before, "
+        f"{figures['load_average'][1]:.2f} after (2 cores: above ~0.5 the timings are noise)",
         "",
         f"cv2.imread          {figures['imread_seconds'] * 1e3:8.1f} ms",
         (f"measure_image(path) {figures['measure_seconds'] * 1e3:8.1f} ms   ratio "
