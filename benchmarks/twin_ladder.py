@@ -109,10 +109,11 @@ def series_error(run: pd.DataFrame, reference: pd.DataFrame, *, plateau: int) ->
 
 
 def plateau_levels(series: pd.DataFrame, *, plateau: int) -> dict:
-    """Mean I_s of the last ``plateau`` steps of each (trial, side) series [-]."""
+    """Mean I_s of the last ``plateau`` steps of each trial, left and right together [-]."""
     out = {}
-    for (trial, side), group in series.sort_values(KEY).groupby(["trial", "side"]):
-        out[f"{trial}/{side}"] = float(group.tail(plateau)["I_s"].mean())
+    for trial, group in series.sort_values(KEY).groupby("trial"):
+        tails = [g.tail(plateau)["I_s"].mean() for _, g in group.groupby("side")]
+        out[f"Is_{trial}"] = float(np.mean(tails))
     return out
 
 
@@ -153,8 +154,7 @@ def measure(args) -> dict:
                 "wall_s": r["wall_s"],
                 "cpu_s": r["cpu_s"], "load": r["load_start"][0], "verdict": r["verdict"],
                 "vs": reference, **{f"dIs_{k}": v for k, v in err.items()},
-                **{f"plateau_{k}": v for k, v in
-                   plateau_levels(r["series"], plateau=args.plateau).items()}}
+                **plateau_levels(r["series"], plateau=args.plateau)}
 
     tube = run_label("tube", args.tube_mpa, 1)
     periodic = run_label("periodic", args.periodic_mpa, 1)
