@@ -643,14 +643,19 @@ def _label_components(means, covs, weights, colors, x=None):
             if same_hue and mass_2 < SHADOW_WEIGHT * mass_1:
                 continue   # the first colour's own shadow or highlight, not a second colour
             if not same_hue or abs(gap) >= SHADOW_GAP[0]:
-                candidates.append((k, mass_2))
+                candidates.append((k, mass_2, same_hue))
         if candidates:
-            # of the candidates nearly as heavy as the heaviest, the tightest in chromaticity:
-            # a bead colour is one albedo, while the chromaticity of voids and shadows is
-            # sensor noise magnified by their low signal (a noisy void can outweigh a colour)
-            top = max(m for _, m in candidates)
-            k2 = min((k for k, m in candidates if m >= RIVAL_SHARE * top),
-                     key=lambda k: spread[k])
+            # of the candidates nearly as heavy as the heaviest, one of another hue than the
+            # first colour (a second hue is firmer evidence of a second bead colour than a
+            # brightness step, which shading and voids make too), the brightest of those: bead
+            # faces are lit, voids show the shadowed inside of the packing (a dark, noisy void
+            # cluster can outweigh a bead colour). Rivals of the first colour's hue only
+            # (black and white beads): the heaviest.
+            top = max(m for _, m, _ in candidates)
+            rivals = [c for c in candidates if c[1] >= RIVAL_SHARE * top]
+            other_hue = [k for k, _, same in rivals if not same]
+            k2 = (max(other_hue, key=lambda k: means[k][2]) if other_hue
+                  else max(rivals, key=lambda c: c[1])[0])
             break
     if k2 is None:
         return _single_colour(means, covs, weights, [k1], colors)

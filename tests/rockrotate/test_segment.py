@@ -155,3 +155,26 @@ def test_a_light_colours_shading_component_is_that_colour_for_a_same_hue_pair(rn
     assert classes[5] == classes[1] != 0 and classes[2] not in (0, classes[1])
     assert classes[4] == 0 and classes[0] == 0
     assert floors is None and cores is None and dark[0] == classes[2]
+
+
+def test_a_dark_noisy_void_cluster_does_not_take_a_bead_colours_place(rng):
+    # The mixture of a twin-rendered photograph (twin.render, noise 8 grey levels, small red
+    # beads at the bottom): red (4, 5), blue (1), voids whose chromaticity is noise (0, 2:
+    # chained, 0.253 of the pixels, outweighing blue's 0.246) and a grey void (3). Taken by
+    # weight alone, the void pair became colour B and blue was "neither" (I_s off by 0.16);
+    # of near-equal candidates the lit one, blue, is the bead colour.
+    from rockrotate.segment import _label_components
+
+    means, covs, weights = _mixture([
+        (0.141, (0.936, 0.553, -5.612), (0.594, 0.699, 0.396)),
+        (0.246, (-0.951, -1.980, -2.560), (0.313, 0.217, 0.483)),
+        (0.112, (-0.238, -0.781, -5.521), (0.721, 0.632, 0.429)),
+        (0.201, (0.076, -0.117, -4.298), (0.420, 0.395, 0.245)),
+        (0.189, (2.029, 1.561, -2.623), (0.218, 0.320, 0.322)),
+        (0.112, (1.968, 1.458, -3.210), (0.291, 0.409, 0.387))])
+    pick = rng.choice(len(weights), size=4000, p=weights)
+    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
+                                                                           axis2=2))[pick]
+    classes = _label_components(means, covs, weights, None, x)[0]
+    assert classes[1] != 0 and classes[4] != 0 and classes[1] != classes[4]
+    assert classes[0] == classes[2] == classes[3] == 0
