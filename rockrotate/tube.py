@@ -151,6 +151,8 @@ _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [p
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
 _PROFILE_POSITIONS = 1024 # most positions along a side sampled for its profiles [px]
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
+_COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
+_FINE_MARGIN = 4.0        # all lines within this of the first pass's edges are sampled [px]
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -252,15 +254,38 @@ def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:
 
 
 def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
-    """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets."""
-    import cv2
+    """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets.
 
+    The lines are ``_PROFILE_STEP`` apart over +-``search_px``; only those within
+    ``_FINE_MARGIN`` of where a first pass, every ``_COARSE_EVERY``-th line, finds the edge
+    are sampled, the others interpolated from that pass (they only set the wall's level).
+    """
     usable = 0.9 * length
     per_seg = max(1, int(min(max(usable, 16), _PROFILE_POSITIONS) // n_seg))
     n_pos = per_seg * n_seg
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
     dt = _PROFILE_STEP
     t = np.arange(-search_px, search_px + dt / 2, dt)
+    first = np.arange(0, t.size, _COARSE_EVERY)
+    if first[-1] != t.size - 1:
+        first = np.r_[first, t.size - 1]
+    var_first = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg)
+    edges = [_crossing(var_first[:, j], t[first], search_px) for j in range(n_seg)]
+    edges = [e for e in edges if e is not None]
+    centres = s.reshape(n_seg, per_seg).mean(axis=1)
+    if not edges:
+        return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres
+    var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
+    near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN))
+    var[near] = _line_std(rgb, start_xy, direction, normal, s, t[near], n_seg, per_seg)
+    return var, t, centres
+
+
+def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg):
+    """Per line (offset ``t`` along ``normal``) and segment of positions ``s``: standard
+    deviation of the bilinear samples, channels summed [grey levels of 0..255]."""
+    import cv2
+
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
     map_x = np.add.outer((t * normal[0]).astype(np.float32),
                          (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32))
@@ -271,15 +296,14 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
                      borderValue=0)
     # standard deviation (not variance) over each segment's positions, channels summed: it is
     # linear in the blend fraction of a pixel that straddles a uniform wall and the textured
-    # interior, so halfway is the edge [grey levels of 0..255]
+    # interior, so halfway is the edge
     var = np.empty((t.size, n_seg))
-    segment_std(np.ascontiguousarray(vals), n_seg, var)
+    segment_std(np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1)), n_seg, var)
     if rgb.dtype == np.uint16:
         var *= 255.0 / 65535.0
     elif rgb.dtype.kind == "f":
         var *= 255.0
-    centres = s.reshape(n_seg, per_seg).mean(axis=1)
-    return var, t, centres
+    return var
 
 
 def _crossing(profile, t, search_px):
