@@ -142,6 +142,22 @@ def test_resorting_and_threads_change_only_round_off(make_pile):
         np.testing.assert_allclose(other, finals[0], rtol=0, atol=1e-12)
 
 
+def test_tabled_effective_radius_and_mass_equal_the_per_pair_ones(make_pile):
+    # One radius and mass per species, no frozen bead: the pair kernel reads R*, m* from
+    # the law table; computed per pair instead, the trajectory is the same bit for bit.
+    scene = make_pile(120)
+    runs = []
+    for tabled in (True, False):
+        sim = scene.simulation()
+        assert sim._uniform
+        sim._uniform = tabled
+        sim.run(1500)
+        assert len(sim.contact_pairs()) > 50  # the pile has landed: many contacts
+        runs.append((sim.positions, sim.angular_velocities))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
 def test_frozen_beads_never_move_and_hold_the_pile(make_pile):
     # A floor of frozen beads under one free bead, zero gravity on the frozen ones.
     floor = np.array([[x, y, 0.0] for x in (-0.003, 0.0, 0.003) for y in (-0.003, 0.0, 0.003)])

@@ -8,8 +8,9 @@ One step n -> n+1 is
 
 (bench README, pitfall 5): damping forces and the spring increment see half-step velocities.
 :func:`kick_drift` is the first line; :func:`finish` sums the per-chunk pair forces, adds
-wall forces and gravity, and applies the second kick (fused with the next first line). Rows are processed in fixed
-contiguous chunks, so results depend on the chunk count, not on thread scheduling.
+wall forces and gravity, and applies the second kick (fused with the next first line).
+Rows are processed in fixed contiguous chunks, so results depend on the chunk count, not on
+thread scheduling.
 """
 import math
 

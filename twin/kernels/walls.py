@@ -11,7 +11,8 @@ ordinary beads for the pair kernel; see :func:`twin.scenes.frozen_bead_layer`.
 """
 from numba import njit
 
-from .contact import GN, GT, JIT_INLINE, KN, KT, MU, MU_ROLL, OK, OVERLAP, hertz_mindlin, rolling_torque
+from .contact import (GN, GT, JIT_INLINE, KN, KT, MU, MU_ROLL, OK, OVERLAP, hertz_mindlin,
+                      rolling_torque)
 
 
 @njit(**JIT_INLINE)
