@@ -211,20 +211,20 @@ def _coarse_rectangle(rgb, step, name):
     thresh, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
-    if n < 2:
+    # the largest textured blob (outer contours: cheaper than labelling every component)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    region = comp == best
+    contour = max(contours, key=cv2.contourArea)
+    region = np.zeros_like(mask)
+    cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
+    region = region.astype(bool)
     thin_region = region[::2, ::2]
     inside = float(np.median(thin[thin_region])) if np.any(thin_region) else 0.0
     outside = float(np.median(thin[~thin_region])) if np.any(~thin_region) else 0.0
     if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
         raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "
                               f"{outside:.1f} outside, grey levels)")
-    contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_NONE)
-    contour = max(contours, key=cv2.contourArea)
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.astype(np.float32))
     # minAreaRect works on pixel indices; pixel i covers [i, i + 1) -> centre + 0.5, then
     # the texture window grows the mask by about (k - 1) / 2 on each side.
