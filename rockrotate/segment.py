@@ -61,6 +61,8 @@ RIVAL_SHARE = 0.7          # a second-colour candidate this close in mass to the
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
 SAME_HUE_SHARE = 0.25      # share of a same-hue pair's brightness gap that is shading [-]
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
+FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core [-]: a lit
+                           # bead's rim, lit by the ambient share (>= ~0.2) alone
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
@@ -776,7 +778,11 @@ def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
     """Per bead hue, the log brightness that splits its lit beads from the shadow.
 
     The samples of each hue (the nearer core in chromaticity, pooled core covariance) are
-    thresholded in ``w`` by minimum-error thresholding over [core - 3, core + 1].
+    thresholded in ``w`` by minimum-error thresholding over [core - 3, core + 1], never below
+    ``core - FLOOR_DEPTH``: deeper than a lit bead's rim is shadow, or a blend of a void with
+    the bead beside it (where the voids are a lighter grey than the painter's, as in
+    ``twin.render``'s photographs, the threshold fell 2.2 below the core and took blurred
+    voids for beads).
     """
     pooled = np.linalg.inv(0.5 * (covs[k1, :2, :2] + covs[k2, :2, :2]))
     d1 = x[:, :2] - means[k1, :2]
@@ -787,7 +793,7 @@ def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
         lo = means[k, 2] - 3.0
         t = _minimum_error_threshold(x[side == label, 2], lo, means[k, 2] + 1.0)
-        floors.append(float(lo) if t is None else t)
+        floors.append(max(float(lo) if t is None else t, means[k, 2] - FLOOR_DEPTH))
     return floors
 
 

@@ -216,7 +216,6 @@ KNOWN_SWEEP_FAILURES = {
     "white_black": "fraction_a off by up to 0.114: A and B swapped by the lit-face size rule "
                    "(thin rim fragments of the large black beads' faces); I_s within 0.018",
     "cream_black": "fraction_a off by up to 0.078 (the same size-rule swap); I_s within 0.003",
-    "combined": "fraction_a off by up to 0.030 (partial seed 11); I_s within 0.009",
 }
 
 
