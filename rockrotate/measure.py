@@ -11,6 +11,7 @@ import dataclasses
 import functools
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -326,27 +327,38 @@ def _lit_face_area(mask, w) -> tuple[float, int]:
     return float(np.median(areas)), int(areas.size)
 
 
-def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
-    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+def _window_faces(window) -> list[tuple[float, int]]:
+    """:func:`_lit_face_area` of colours A and B in one (labels, brightness) window."""
     import cv2
 
+    lab, w = window
+    w = cv2.GaussianBlur(w, (0, 0), 1.0)
+    return [_lit_face_area(lab == k, w) for k in (1, 2)]
+
+
+def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
+    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
     faces = {1: [], 2: []}
-    for prep in prepared:
-        tube = prep.tube
-        width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
-        starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
-        for start in np.unique(starts):
-            sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
-                               angle_deg=tube.angle_deg, length_px=width,
-                               height_px=tube.height_px)
-            coef = _sub_field(prep.sample.coef, tube, start, width)
-            _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                               brightness=True, order=prep.order)
-            w = cv2.GaussianBlur(w, (0, 0), 1.0)
-            for k in (1, 2):
-                area, count = _lit_face_area(lab == k, w)
-                if count >= 5:
-                    faces[k].append((area, count))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for prep in prepared:
+            tube = prep.tube
+            width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
+            starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
+            windows = []
+            for start in np.unique(starts):
+                sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
+                                   angle_deg=tube.angle_deg, length_px=width,
+                                   height_px=tube.height_px)
+                coef = _sub_field(prep.sample.coef, tube, start, width)
+                _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
+                                                   brightness=True, order=prep.order)
+                windows.append((lab, w))
+            # the windows' face statistics (OpenCV and NumPy release the GIL) on two threads;
+            # the classification above stays on this one (its kernel has its own threads)
+            for areas in pool.map(_window_faces, windows):
+                for k, (area, count) in zip((1, 2), areas):
+                    if count >= 5:
+                        faces[k].append((area, count))
     typical = {}
     for k in (1, 2):
         if faces[k]:
