@@ -1,0 +1,116 @@
+"""The photograph -> I_s pipeline on images it was not tuned on: ``twin.render``'s photographs.
+
+The issue checks its tolerances on an independent set of images. ``twin.render`` is such a
+generator, independent of ``rockrotate.painter``: its own shading (ambient 0.5 + diffuse 0.55,
+Blinn-Phong), a grey void (30, 28, 32) rather than a near-black one, the beads behind at 12 %
+brightness, its own noise, blur, JPEG and fall-off, and an exact label image. Beads are placed
+here by random sequential addition of discs against the camera-facing wall (two layers, 15 %
+overlap allowed, so the packing is looser than the painter's: more voids show).
+
+Each camera setting is measured on four patterns (mixed, small beads at the bottom, a
+gradient, small beads at the left end) and must meet the issue's hard-case gate, |dI_s| <= 0.02
+on each. Settings the pipeline does not meet yet are strict xfails with the measured errors.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+GRID = (4, 20)
+HARD_MAX = 0.02                                  # issue: each hard case
+LENGTH, SIDE, R_A, R_B = 0.24, 0.06, 1.5e-3, 2.5e-3   # tube [m], bead radii [m]: 7.5 / 12.5 px
+PATTERNS = {
+    "mixed": lambda u, v: 0.5,
+    "bottom": lambda u, v: 1.0 if v > 0.55 else 0.15,
+    "gradient": lambda u, v: 0.2 + 0.6 * v,
+    "left": lambda u, v: 0.85 if u < 0.4 else 0.2,
+}
+CAMERAS = {
+    "default": {},
+    "noise_8": dict(noise_sigma=8.0),
+    "blur_1.5": dict(blur_sigma=1.5),
+    "falloff_40": dict(falloff=0.4),
+    "yellow_purple": dict(colours=((224, 192, 32), (122, 47, 176))),
+    "tiny_3_5px": dict(px_per_mm=2.2),
+    "jpeg_60": dict(jpeg_quality=60),
+    "specular_strong": dict(specular=0.9, shininess=20.0),
+    "low_ambient": dict(ambient=0.15, diffuse=0.9),
+    "black_white": dict(colours=((46, 46, 46), (235, 235, 235))),
+    "white_black": dict(colours=((235, 235, 235), (46, 46, 46))),
+    "cream_black": dict(colours=((232, 217, 176), (46, 46, 46))),
+    "green_orange": dict(colours=((46, 158, 62), (230, 120, 30))),
+    "grey_void": dict(void=(90, 90, 90)),
+    "combined": dict(noise_sigma=4.0, blur_sigma=0.7, jpeg_quality=85, falloff=0.25,
+                     specular=0.5),
+}
+#: measured 2026-12-13 (max |dI_s| over the four patterns, and where)
+KNOWN_FAILURES = {
+    "jpeg_60": "0.076 (bottom)",
+    "specular_strong": "0.074 (left)",
+    "low_ambient": "0.108 (bottom): rims darker than the shade floor's 1.5 allow",
+    "black_white": "0.230 (bottom): voids and the behind layer read as black beads",
+    "white_black": "0.200 (bottom), as black_white",
+    "cream_black": "0.132 (bottom), as black_white",
+    "green_orange": "0.096 (bottom)",
+    "grey_void": "0.144 (bottom): a light-grey void",
+    "combined": "0.097 (bottom)",
+}
+
+
+def _packing(rng, phi):
+    """Two wall layers of discs by random sequential addition; ``phi(u, v)``: chance of A."""
+    pos, rad, species = [], [], []
+    cell = 2 * R_B
+    for layer in (0, 1):
+        grid: dict = {}
+        for _ in range(int(8 * LENGTH * SIDE / (math.pi * R_A * R_A))):
+            x, z = rng.uniform(0, LENGTH), rng.uniform(-SIDE / 2, SIDE / 2)
+            a = rng.random() < phi(x / LENGTH, 0.5 - z / SIDE)
+            r = (R_A if a else R_B) * (1 + 0.02 * rng.standard_normal())
+            if not (r <= z + SIDE / 2 <= SIDE - r + 1e-9 and r <= x <= LENGTH - r):
+                continue
+            gx, gz = int(x // cell), int((z + SIDE) // cell)
+            if any((x - x2) ** 2 + (z - z2) ** 2 < 0.85 * (r + r2) ** 2
+                   for i in (gx - 1, gx, gx + 1) for j in (gz - 1, gz, gz + 1)
+                   for x2, z2, r2 in grid.get((i, j), ())):
+                continue
+            grid.setdefault((gx, gz), []).append((x, z, r))
+            pos.append((x, -(SIDE / 2 - r) + layer * 2 * R_A, z))   # camera wall: y = -side/2
+            rad.append(r)
+            species.append(0 if a else 1)
+    return np.array(pos), np.array(rad), np.array(species)
+
+
+@pytest.fixture(scope="module")
+def packings():
+    return {name: _packing(np.random.default_rng(1000 + i), phi)
+            for i, (name, phi) in enumerate(PATTERNS.items())}
+
+
+def _case(name):
+    if name in KNOWN_FAILURES:
+        return pytest.param(name, marks=pytest.mark.xfail(strict=True,
+                                                          reason=KNOWN_FAILURES[name]))
+    return name
+
+
+@pytest.mark.parametrize("camera", [_case(name) for name in CAMERAS])
+def test_twin_photographs_meet_the_hard_case_gate(packings, camera):
+    from rockrotate.grid import cell_counts
+    from rockrotate.measure import measure_image
+    from rockrotate.mixing import intensity_of_segregation
+    from twin.render import Camera, render
+
+    cam = Camera(**{**dict(px_per_mm=5.0, margin_px=40), **CAMERAS[camera]})
+    errors = {}
+    for pattern, (pos, rad, species) in packings.items():
+        photo = render(pos, rad, species, length=LENGTH, side=SIDE, facing_wall=-1,
+                       camera=cam, seed=1)
+        truth = intensity_of_segregation(*cell_counts(photo.labels, GRID))
+        measured = measure_image(photo.image, grid=GRID).intensity_of_segregation
+        errors[pattern] = abs(measured - truth)
+    assert max(errors.values()) <= HARD_MAX, errors
