@@ -37,7 +37,7 @@ since the leg started. The leg ends at the first sample at which that distance r
 then ``U_bar = distance / time`` and ``t_f = L / U_bar`` is the leg's duration less the last
 sample's overshoot. The bed accelerates from rest, so U_bar includes the start-up of the flow
 (the slice at 30 degrees need not reach a steady flow within a leg, and with the default
-walls it does not: it is still accelerating when the leg ends, ``end_speed`` 1.2-1.8 ``U_bar``
+walls it does not: it is still accelerating when the leg ends, ``end_speed`` 1.1-1.9 ``U_bar``
 in the 3/5 mm, 46 cm run, 2 for a uniform acceleration, 1 for a steady flow; truth.csv records
 it per leg). A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and
 the leg is flagged ``capped``.
