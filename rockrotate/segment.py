@@ -375,11 +375,10 @@ def _kmeans_pp(x, counts, k, rng):
 
 
 _EM_BIN = (0.25, 0.25, 0.15)   # bin size of the points the mixture is fitted to (u1, u2, w)
-_EM_BIN_EARLY = _EM_BIN        # the same for the rounds that also fit the field
 
 
-def _binned(x, size=None):
-    """Collapse points onto a grid of ``size`` (default ``_EM_BIN``) cells: bin means (B, 3) and counts (B,).
+def _binned(x):
+    """Collapse points onto a grid of ``_EM_BIN`` cells: bin means (B, 3) and counts (B,).
 
     The fit sees the same distribution from far fewer points (a bin's mean, not its centre,
     stands for its points, so a tight grey cloud stays tight).
@@ -388,7 +387,7 @@ def _binned(x, size=None):
 
     x = np.ascontiguousarray(x, dtype=np.float64)
     means, counts = np.empty_like(x), np.empty(x.shape[0])
-    size = np.asarray(_EM_BIN if size is None else size, dtype=np.float64)
+    size = np.asarray(_EM_BIN, dtype=np.float64)
     m = bin_points(x, size, 1 << 22, means, counts)
     if m >= 0:
         return means[:m], counts[:m]
@@ -487,7 +486,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
     def corrected(s):
         return _corrected(s.feat, s.design, s.coef)
 
-    x, counts = _binned(np.concatenate([corrected(s) for s in samples]), _EM_BIN_EARLY)
+    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
     for n_iter in EM_ITERATIONS[:-1]:
         means, covs, weights = _em(x, counts, means, covs, weights, n_iter=n_iter)
@@ -495,8 +494,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
             # the first image's field has no constant (the mixture's w is relative to it)
             s.coef = _field(s, means, covs, weights, fixed_constant=(s is samples[0]),
                             rounds=1)
-        x, counts = _binned(np.concatenate([corrected(s) for s in samples]), _EM_BIN_EARLY)
-    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+        x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
     means, covs, weights = _em(x, counts, means, covs, weights, n_iter=EM_ITERATIONS[-1])
     return means, covs, weights
 
@@ -793,7 +791,7 @@ def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
         lo = means[k, 2] - 3.0
         t = _minimum_error_threshold(x[side == label, 2], lo, means[k, 2] + 1.0)
-        floors.append(max(float(lo) if t is None else t, means[k, 2] - FLOOR_DEPTH))
+        floors.append(float(max(float(lo) if t is None else t, means[k, 2] - FLOOR_DEPTH)))
     return floors
 
 
