@@ -119,15 +119,16 @@ def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
 
 @njit(**JIT)
 def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab_row,
-               bright_row, inv_fix_w, w_lo):
+               bright_row, dst, inv_fix_w, w_lo):
     """:func:`_count_run` with the context rule, writing the labels and the brightness
-    ``w - f`` of tube columns ``j .. j + k - 1`` into ``lab_row`` and ``bright_row``."""
+    ``w - f`` of tube columns ``j .. j + k - 1`` into ``lab_row`` and ``bright_row`` from
+    index ``dst`` on."""
     pixels = img[row]
     p0 = packed[0]
     p1 = packed[1]
     p2 = packed[2]
-    labs = lab_row[j:j + k]
-    bright = bright_row[j:j + k]
+    labs = lab_row[dst:dst + k]
+    bright = bright_row[dst:dst + k]
     sh = shift[j:j + k]
     # plain table lookups first (a loop without calls or branches: it vectorises) ...
     for t in range(k):
@@ -153,7 +154,7 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
 
 @njit(**JIT_PARALLEL)
 def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
-                  labels, write_labels, brightness, context):
+                  labels, label_col, brightness, context):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
@@ -183,10 +184,14 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         non-decreasing).
     row_counts : (n_rows, n_cell_cols, 2) int64, zeroed
         Output: pixels of A (``[..., 0]``) and B (``[..., 1]``) per tube row and cell column.
-    labels : (n_rows, n_cols) uint8, or (1, 1) when ``write_labels`` is False
-        Output label image of the tube frame (0 outside the image).
-    write_labels : bool
-    brightness : (n_rows, n_cols) float32, or (1, 1)
+    labels : (n_rows, n_label_cols) uint8
+        Output label image of the tube columns that ``label_col`` selects (0 outside the
+        image); any shape when none is.
+    label_col : (n_cols,) int64, or (0,) for no label image
+        Column of ``labels`` that tube column j is written to, or -1 (not written); the
+        written columns of a contiguous range of tube columns must be contiguous (the whole
+        tube: ``arange(n_cols)``; a few windows: their columns side by side).
+    brightness : float32, the shape of ``labels``
         Output with the labels: illumination-corrected log brightness ``w - f`` (0 outside).
     context : (3,) int64
         ``[label, w_min, distance]``: a pixel the table calls neither but with ``w - f`` at
@@ -212,7 +217,6 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         return -1
     n_rows = row_cell.shape[0]
     n_cols = col_cell.shape[0]
-    n_cells = row_counts.shape[1]
     h = img.shape[0]
     w = img.shape[1]
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
@@ -222,16 +226,26 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     o1, o2, o3 = offsets[0], offsets[1], offsets[2]
     ctx_label = context[0]
     runs = abs(ay) * RUN_MIN <= 1.0 and (1.0 - ax) * RUN_MIN <= 1.0
+    some_labels = label_col.shape[0] > 0
+    # a run ends at a cell's last column and where the written label columns start, stop
+    # or jump
+    ends = np.empty(n_cols, dtype=np.int64)
+    if n_cols > 0:
+        ends[n_cols - 1] = n_cols
+    for j in range(n_cols - 2, -1, -1):
+        cut = col_cell[j + 1] != col_cell[j]
+        if some_labels:
+            a0 = label_col[j]
+            a1 = label_col[j + 1]
+            cut = cut or (a0 >= 0) != (a1 >= 0) or (a0 >= 0 and a1 != a0 + 1)
+        ends[j] = j + 1 if cut else ends[j + 1]
     n_blocks = min(n_rows, 64)
     outside = 0
     for blk in prange(n_blocks):
         shift = np.empty(n_cols, dtype=np.int64)
-        stops = np.empty(n_cells, dtype=np.int64)
-        # scratch row for the context rule when no label image is written
-        lab_buf = np.empty(n_cols if ctx_label > 0 and not write_labels else 1, dtype=np.uint8)
+        # scratch row for the context rule on the columns without a label image
+        lab_buf = np.empty(n_cols if ctx_label > 0 else 1, dtype=np.uint8)
         bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
-        for j in range(n_cols):
-            stops[col_cell[j]] = j + 1
         miss = 0
         for i in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
             q = (i + 0.5) / n_rows - 0.5
@@ -252,11 +266,12 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 # floor() of a non-negative coordinate is its truncation; negative is outside
                 yf = by + j * ay
                 xf = bx + j * ax
+                dst = label_col[j] if some_labels else -1
                 if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
                     miss += 1
-                    if write_labels:
-                        labels[i, j] = 0
-                        brightness[i, j] = 0.0
+                    if dst >= 0:
+                        labels[i, dst] = 0
+                        brightness[i, dst] = 0.0
                     j += 1
                     continue
                 row = int(yf)
@@ -264,13 +279,14 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 cell = col_cell[j]
                 k = 1
                 if runs:
-                    k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stops[cell])
-                if write_labels:
+                    k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, ends[j])
+                if dst >= 0:
                     n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                          context, labels[i], brightness[i], 1.0 / fix_w, w_lo)
+                                          context, labels[i], brightness[i], dst, 1.0 / fix_w,
+                                          w_lo)
                 elif ctx_label > 0:
                     n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                          context, lab_buf, bright_buf, 1.0 / fix_w, w_lo)
+                                          context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo)
                 else:
                     n_a, n_b = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3)
                 counts[cell, 0] += n_a

@@ -203,7 +203,7 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                         grid=(1, 1), labels: bool = False, brightness: bool = False,
-                        order: str = "rgb"):
+                        order: str = "rgb", label_columns=None):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -220,11 +220,15 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         Also return (after the labels) the illumination-corrected log brightness image.
     order : {"rgb", "bgr"}
         Channel order of ``rgb`` (``"bgr"``: OpenCV's, classified without a channel swap).
+    label_columns : ndarray of int, optional
+        Sorted distinct tube columns: with ``labels``, the label (and brightness) image holds
+        only these columns, side by side, instead of all.
 
     Returns
     -------
     count_a, count_b : ndarray of shape (rows, cols), int64
-    label_image : ndarray of shape tube.shape, uint8, or None
+    label_image : ndarray of shape tube.shape (or (height_px, len(label_columns))), uint8,
+        or None
     """
     from .kernels import classify_tube
 
@@ -236,8 +240,17 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
     frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3], axes[2]])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
-    out = np.zeros(tube.shape if labels else (1, 1), dtype=np.uint8)
-    bright = np.zeros(tube.shape if labels else (1, 1), dtype=np.float32)
+    if not labels:
+        label_col, shape = np.zeros(0, dtype=np.int64), (1, 1)
+    elif label_columns is None:
+        label_col, shape = np.arange(tube.length_px, dtype=np.int64), tube.shape
+    else:
+        chosen = np.asarray(label_columns, dtype=np.int64)
+        label_col = np.full(tube.length_px, -1, dtype=np.int64)
+        label_col[chosen] = np.arange(chosen.size)
+        shape = (tube.height_px, chosen.size)
+    out = np.zeros(shape, dtype=np.uint8)
+    bright = np.zeros(shape, dtype=np.float32)
     context = np.zeros(3, dtype=np.int64)
     if model.dark_floor is not None:
         # same-hue pair (e.g. black and white): highlights on the dark beads by context
@@ -245,7 +258,7 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
     status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
-                           row_cell, col_cell, row_counts, out, labels, bright, context)
+                           row_cell, col_cell, row_counts, out, label_col, bright, context)
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
                               f"classification kernel")
@@ -336,26 +349,61 @@ def _window_faces(window) -> list[tuple[float, int]]:
     return [_lit_face_area(lab == k, w) for k in (1, 2)]
 
 
-def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
-    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+def _size_windows(tube: TubeGeometry) -> list[tuple[int, int]]:
+    """The bead-size check's tube windows: (first column, width), distinct, in order."""
+    width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
+    starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
+    return [(int(start), width) for start in np.unique(starts)]
+
+
+def _size_columns(tube: TubeGeometry) -> NDArray[np.int64]:
+    """Sorted distinct tube columns of the size-check windows (:func:`_size_windows`)."""
+    return np.unique(np.concatenate([np.arange(start, start + width)
+                                     for start, width in _size_windows(tube)]))
+
+
+def _classified_windows(model: ColourModel, prep: _Prepared) -> list:
+    """The size-check windows' (labels, brightness), each classified on its own."""
+    tube = prep.tube
+    windows = []
+    for start, width in _size_windows(tube):
+        sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
+                           angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
+        coef = _sub_field(prep.sample.coef, tube, start, width)
+        _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
+                                           brightness=True, order=prep.order)
+        windows.append((lab, w))
+    return windows
+
+
+def _windows_of(tube: TubeGeometry, lab, bright, columns=None) -> list:
+    """The size-check windows cut from a label and brightness image of the tube columns
+    ``columns`` (all when None) side by side (``classify_tube_frame(label_columns=...)``)."""
+    windows = []
+    for start, width in _size_windows(tube):
+        at = start if columns is None else int(np.searchsorted(columns, start))
+        windows.append((lab[:, at:at + width], bright[:, at:at + width]))
+    return windows
+
+
+def _size_ab(model: ColourModel, prepared: list[_Prepared], windows=None) -> ColourModel:
+    """Make A the colour of the smaller beads (median lit-face area in a few tube windows).
+
+    ``windows``: per image, its size-check windows' (labels, brightness) already classified
+    with ``model`` (:func:`_windows_of`); classified here when None.
+    """
+    return _size_check(model, prepared, windows)[0]
+
+
+def _size_check(model: ColourModel, prepared: list[_Prepared], windows=None
+                ) -> tuple[ColourModel, bool]:
+    """:func:`_size_ab`, and whether it exchanged A and B."""
     faces = {1: [], 2: []}
     with ThreadPoolExecutor(max_workers=2) as pool:
-        for prep in prepared:
-            tube = prep.tube
-            width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
-            starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
-            windows = []
-            for start in np.unique(starts):
-                sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
-                                   angle_deg=tube.angle_deg, length_px=width,
-                                   height_px=tube.height_px)
-                coef = _sub_field(prep.sample.coef, tube, start, width)
-                _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                                   brightness=True, order=prep.order)
-                windows.append((lab, w))
-            # the windows' face statistics (OpenCV and NumPy release the GIL) on two threads;
-            # the classification above stays on this one (its kernel has its own threads)
-            for areas in pool.map(_window_faces, windows):
+        for n, prep in enumerate(prepared):
+            wins = _classified_windows(model, prep) if windows is None else windows[n]
+            # the windows' face statistics (OpenCV and NumPy release the GIL) on two threads
+            for areas in pool.map(_window_faces, wins):
                 for k, (area, count) in zip((1, 2), areas):
                     if count >= 5:
                         faces[k].append((area, count))
@@ -370,8 +418,11 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
         radius = math.sqrt(min(typical.values()) / math.pi) / 0.68
         model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 8)))
     if 1 in typical and 2 in typical and typical[1] > typical[2]:
-        return model.swapped()
-    return model
+        return model.swapped(), True
+    return model, False
+
+
+_SWAP_LABELS = np.array([0, 2, 1], dtype=np.uint8)
 
 
 def _sub_field(coef, tube: TubeGeometry, start: int, width: int) -> NDArray:
@@ -466,12 +517,32 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         coef = fit_field(model, prep.sample)
     else:
         model = fit_samples([prep.sample], colors=colors, seed=seed)
-        if colors is None:
-            model = _size_ab(model, [prep])
         coef = prep.sample.coef
-    count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
-                                                   grid=(rows, cols), labels=return_labels,
-                                                   order=prep.order)
+        if colors is None and model.dark_floor is not None:
+            # the main pass's dark-bead context rule needs the size check's probe distance
+            model = _size_ab(model, [prep])
+    if calibration is None and colors is None and model.dark_floor is None:
+        # one pass: the counts and the size-check windows' labels; the check's exchange of
+        # A and B then exchanges the counts (the exchanged model's table is the same table
+        # with labels 1 and 2 exchanged, and without a context rule no label depends on
+        # another)
+        columns = None if return_labels else _size_columns(prep.tube)
+        count_a, count_b, labels, bright = classify_tube_frame(
+            prep.rgb, prep.tube, model, coef, grid=(rows, cols), labels=True, brightness=True,
+            order=prep.order, label_columns=columns)
+        windows = _windows_of(prep.tube, labels, bright, columns)
+        model, swapped = _size_check(model, [prep], [windows])
+        del windows, bright
+        if swapped:
+            count_a, count_b = count_b, count_a
+            if return_labels:
+                labels = _SWAP_LABELS[labels]
+        if not return_labels:
+            labels = None
+    else:
+        count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
+                                                       grid=(rows, cols), labels=return_labels,
+                                                       order=prep.order)
     if count_a.sum() + count_b.sum() == 0:
         raise RockrotateError(f"{prep.name}: no bead pixels found in the tube region")
     rule = dict(min_bead_fraction=min_bead_fraction, min_bead_pixels=min_bead_pixels)

@@ -133,3 +133,37 @@ def test_sixteen_bit_input_measures_like_eight_bit(painted, result):
     # v * 257 maps 8-bit onto 16-bit full scale exactly: same picture, finer table
     deep = measure_image(painted.image.astype(np.uint16) * 257, grid=GRID)
     assert abs(deep.intensity_of_segregation - result.intensity_of_segregation) <= 0.002
+
+
+@pytest.mark.parametrize("seed, pattern, colors, swaps", [
+    (4, "partial", ("#d03a2f", "#2f5fd0"), True), (3, "mixed", ("#e0c020", "#7030a0"), False),
+    (12, "partial", ("#202020", "#f0f0f0"), None)])
+def test_size_check_on_the_counting_pass_is_the_separate_check(paint, seed, pattern, colors,
+                                                                swaps):
+    # the bead-size check reads its windows' labels from the counting pass and exchanges the
+    # counts afterwards; the result must be, to the bit, that of classifying the windows on
+    # their own first (the check before this change) and then counting with the decided
+    # model - with and without the label image, when the fit's first colour is the large
+    # bead (swaps), when it is not, and for a black/white pair (dark-bead context rule:
+    # the windows are still classified first, the rule needs their probe distance)
+    from rockrotate.measure import _prepare, _size_check, classify_tube_frame
+    from rockrotate.segment import fit_samples
+
+    image = paint(seed=seed, pattern=pattern, colors=colors, **TUBE).image
+    prep = _prepare(image, roi=None, scale=1.0)
+    fitted = fit_samples([prep.sample], seed=0)
+    model, swapped = _size_check(fitted, [prep])
+    assert (fitted.dark_floor is not None) == (swaps is None)
+    if swaps is not None:
+        assert swapped == swaps
+    want_a, want_b, want_labels = classify_tube_frame(prep.rgb, prep.tube, model,
+                                                      prep.sample.coef, grid=GRID, labels=True)
+    for labels in (False, True):
+        got = measure_image(image, grid=GRID, return_labels=labels)
+        np.testing.assert_array_equal(got.count_a, want_a)
+        np.testing.assert_array_equal(got.count_b, want_b)
+        assert got.model == model
+        if labels:
+            np.testing.assert_array_equal(got.labels, want_labels)
+        else:
+            assert got.labels is None
