@@ -1,6 +1,7 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
 count them per cell in one pass (:func:`classify_tube`); per-segment standard deviations of
-the tube finder's side profiles (:func:`segment_std`); the colour LUT (:func:`build_lut`).
+the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
+(:func:`label_areas`); the colour LUT (:func:`build_lut`).
 
 Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
 the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
@@ -294,6 +295,17 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 j += k
         outside += miss
     return outside
+
+
+@njit(**JIT)
+def label_areas(labels, out):
+    """Pixels per label of an int32 label image (``cv2.connectedComponents``): ``out[k]``
+    += the count of label k (``out`` zeroed, one entry per label); returns 0."""
+    for i in range(labels.shape[0]):
+        row = labels[i]
+        for j in range(labels.shape[1]):
+            out[row[j]] += 1
+    return 0
 
 
 @njit(**JIT)

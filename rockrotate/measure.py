@@ -328,16 +328,32 @@ def _lit_face_area(mask, w) -> tuple[float, int]:
     """
     import cv2
 
-    if mask.sum() < 20:
+    from .kernels import label_areas
+
+    if np.count_nonzero(mask) < 20:
         return float("nan"), 0
-    level = float(np.median(w[mask]))
+    level = _median(w[mask])
     face = (mask & (w >= level)).astype(np.uint8)
-    n, _, stats, _ = cv2.connectedComponentsWithStats(face, connectivity=4)
-    areas = stats[1:, cv2.CC_STAT_AREA]
+    # component areas by counting labels (a third of the time of the statistics call)
+    n, comp = cv2.connectedComponents(face, connectivity=4, ltype=cv2.CV_32S)
+    areas = np.zeros(n, dtype=np.int64)
+    label_areas(comp, areas)
+    areas = areas[1:]
     areas = areas[areas >= 3]
     if areas.size == 0:
         return float("nan"), 0
     return float(np.median(areas)), int(areas.size)
+
+
+def _median(values: NDArray) -> float:
+    """``np.median`` of a 1-d array (partitioned in place, no copy: it is scratch)."""
+    n = values.size
+    k = n // 2
+    if n % 2:
+        values.partition(k)
+        return float(values[k])
+    values.partition([k - 1, k])
+    return float(np.mean(values[k - 1:k + 1]))
 
 
 def _window_faces(window) -> list[tuple[float, int]]:
@@ -382,7 +398,8 @@ def _windows_of(tube: TubeGeometry, lab, bright, columns=None) -> list:
     windows = []
     for start, width in _size_windows(tube):
         at = start if columns is None else int(np.searchsorted(columns, start))
-        windows.append((lab[:, at:at + width], bright[:, at:at + width]))
+        windows.append((np.ascontiguousarray(lab[:, at:at + width]),
+                        np.ascontiguousarray(bright[:, at:at + width])))
     return windows
 
 

@@ -237,3 +237,17 @@ def test_label_image_of_chosen_columns_is_those_columns_of_the_full_one(scene, n
     np.testing.assert_array_equal(np.add.reduceat(counts, edges, axis=0), want_counts)
     np.testing.assert_array_equal(labels, want_labels[:, columns])
     np.testing.assert_allclose(bright, want_bright[:, columns], rtol=1e-6, atol=1e-6)
+
+
+def test_label_areas_are_the_component_statistics_areas():
+    import cv2
+
+    from rockrotate.kernels import label_areas
+
+    rng = np.random.default_rng(3)
+    face = (rng.random((120, 70)) < 0.45).astype(np.uint8)
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(face, connectivity=4)
+    areas = np.zeros(n, np.int64)
+    assert label_areas(comp, areas) == 0
+    np.testing.assert_array_equal(areas, stats[:, cv2.CC_STAT_AREA])
+    assert n > 100

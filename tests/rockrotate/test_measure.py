@@ -167,3 +167,11 @@ def test_size_check_on_the_counting_pass_is_the_separate_check(paint, seed, patt
             np.testing.assert_array_equal(got.labels, want_labels)
         else:
             assert got.labels is None
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
+def test_size_check_median_is_numpy_median(n):
+    from rockrotate.measure import _median
+
+    values = np.random.default_rng(n).normal(size=n).astype(np.float32)
+    assert _median(values.copy()) == float(np.median(values))
