@@ -67,6 +67,17 @@ def bin_beads(positions, lo, inv_cell, ncell, cell_of, cell_count, cell_start, c
 
 
 @njit(**JIT_INLINE)
+def _stencil_cell(c, offset, n, periodic):
+    """Cell coordinate c + offset along an axis of n cells (wrapped if periodic), or -1."""
+    k = c + offset
+    if periodic:
+        return (k + n) % n
+    if k < 0 or k >= n:
+        return -1
+    return k
+
+
+@njit(**JIT_INLINE)
 def _neighbour_row(i, fill, out, base, cap, positions, radii, inv_mass, cell_of, cell_start,
                    cell_beads, ncell, box_len, periodic, skin):
     """Count the half-list neighbours of row i; with fill, write the first ``cap`` of
@@ -81,22 +92,16 @@ def _neighbour_row(i, fill, out, base, cap, positions, radii, inv_mass, cell_of,
     frozen_i = inv_mass[i] == 0.0
     count = 0
     for oz in range(-1, 2):
-        kz = cz + oz
-        if periodic[2]:
-            kz = (kz + nz) % nz
-        elif kz < 0 or kz >= nz:
+        kz = _stencil_cell(cz, oz, nz, periodic[2])
+        if kz < 0:
             continue
         for oy in range(-1, 2):
-            ky = cy + oy
-            if periodic[1]:
-                ky = (ky + ny) % ny
-            elif ky < 0 or ky >= ny:
+            ky = _stencil_cell(cy, oy, ny, periodic[1])
+            if ky < 0:
                 continue
             for ox in range(-1, 2):
-                kx = cx + ox
-                if periodic[0]:
-                    kx = (kx + nx) % nx
-                elif kx < 0 or kx >= nx:
+                kx = _stencil_cell(cx, ox, nx, periodic[0])
+                if kx < 0:
                     continue
                 k = (kz * ny + ky) * nx + kx
                 for q in range(cell_start[k], cell_start[k + 1]):

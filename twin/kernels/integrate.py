@@ -31,54 +31,70 @@ def _chunk(c, n_chunks, n):
 
 
 @njit(**JIT_INLINE)
+def _kick_drift_bead(i, dt, half, fx, fy, fz, tx, ty, tz, im, ii, positions, velocities,
+                     omegas, xref):
+    """Half kick of bead i by force (fx, fy, fz), torque (tx, ty, tz), then drift; returns
+    the new centre and |x - xref|^2 [m^2]."""
+    vx = velocities[i, 0] + half * fx * im
+    vy = velocities[i, 1] + half * fy * im
+    vz = velocities[i, 2] + half * fz * im
+    velocities[i, 0] = vx
+    velocities[i, 1] = vy
+    velocities[i, 2] = vz
+    omegas[i, 0] += half * tx * ii
+    omegas[i, 1] += half * ty * ii
+    omegas[i, 2] += half * tz * ii
+    x = positions[i, 0] + dt * vx
+    y = positions[i, 1] + dt * vy
+    z = positions[i, 2] + dt * vz
+    positions[i, 0] = x
+    positions[i, 1] = y
+    positions[i, 2] = z
+    dx = x - xref[i, 0]
+    dy = y - xref[i, 1]
+    dz = z - xref[i, 2]
+    return x, y, z, dx * dx + dy * dy + dz * dz
+
+
+@njit(**JIT_INLINE)
+def _drift_guard(x, y, z, periodic, lo, hi):
+    """(OK, 0), or (NON_FINITE, axis) / (OUTSIDE, axis) for a centre that is not finite or
+    outside [lo, hi] on a non-periodic axis."""
+    if not math.isfinite(x):
+        return NON_FINITE, 0
+    if not math.isfinite(y):
+        return NON_FINITE, 1
+    if not math.isfinite(z):
+        return NON_FINITE, 2
+    if not periodic[0] and (x < lo[0] or x > hi[0]):
+        return OUTSIDE, 0
+    if not periodic[1] and (y < lo[1] or y > hi[1]):
+        return OUTSIDE, 1
+    if not periodic[2] and (z < lo[2] or z > hi[2]):
+        return OUTSIDE, 2
+    return OK, 0
+
+
+@njit(**JIT_INLINE)
 def _kick_drift_chunk(c, dt, positions, velocities, omegas, forces, torques, inv_mass,
                       inv_inertia, xref, lo, hi, periodic, max_disp_sq, status):
     n = positions.shape[0]
     n_chunks = max_disp_sq.shape[0]
     half = 0.5 * dt
-    check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
-    lox, loy, loz = lo[0], lo[1], lo[2]
-    hix, hiy, hiz = hi[0], hi[1], hi[2]
     start, stop = _chunk(c, n_chunks, n)
     worst = 0.0
     bad, bad_code, bad_axis = -1, OK, 0
     for i in range(start, stop):
-        im = inv_mass[i]
-        ii = inv_inertia[i]
-        vx = velocities[i, 0] + half * forces[i, 0] * im
-        vy = velocities[i, 1] + half * forces[i, 1] * im
-        vz = velocities[i, 2] + half * forces[i, 2] * im
-        velocities[i, 0] = vx
-        velocities[i, 1] = vy
-        velocities[i, 2] = vz
-        omegas[i, 0] += half * torques[i, 0] * ii
-        omegas[i, 1] += half * torques[i, 1] * ii
-        omegas[i, 2] += half * torques[i, 2] * ii
-        x = positions[i, 0] + dt * vx
-        y = positions[i, 1] + dt * vy
-        z = positions[i, 2] + dt * vz
-        positions[i, 0] = x
-        positions[i, 1] = y
-        positions[i, 2] = z
-        dx = x - xref[i, 0]
-        dy = y - xref[i, 1]
-        dz = z - xref[i, 2]
-        d2 = dx * dx + dy * dy + dz * dz
+        x, y, z, d2 = _kick_drift_bead(
+            i, dt, half, forces[i, 0], forces[i, 1], forces[i, 2], torques[i, 0],
+            torques[i, 1], torques[i, 2], inv_mass[i], inv_inertia[i], positions, velocities,
+            omegas, xref)
         if d2 > worst:
             worst = d2
         if bad < 0:
-            if not math.isfinite(x):
-                bad, bad_code, bad_axis = i, NON_FINITE, 0
-            elif not math.isfinite(y):
-                bad, bad_code, bad_axis = i, NON_FINITE, 1
-            elif not math.isfinite(z):
-                bad, bad_code, bad_axis = i, NON_FINITE, 2
-            elif check_x and (x < lox or x > hix):
-                bad, bad_code, bad_axis = i, OUTSIDE, 0
-            elif check_y and (y < loy or y > hiy):
-                bad, bad_code, bad_axis = i, OUTSIDE, 1
-            elif check_z and (z < loz or z > hiz):
-                bad, bad_code, bad_axis = i, OUTSIDE, 2
+            code, axis = _drift_guard(x, y, z, periodic, lo, hi)
+            if code != OK:
+                bad, bad_code, bad_axis = i, code, axis
     max_disp_sq[c] = worst
     if bad >= 0 and status[c, 0] == OK:
         status[c, 0], status[c, 1], status[c, 2] = bad_code, bad, bad_axis
@@ -115,9 +131,6 @@ def _finish_chunk(c, dt, gravity, buf, chunk_bounds, positions, velocities, omeg
     n_buf = buf.shape[0]
     if drift:  # (a local running max here is mis-compiled inside prange: keep it in memory)
         max_disp_sq[c] = 0.0
-    check_x, check_y, check_z = not periodic[0], not periodic[1], not periodic[2]
-    lox, loy, loz = lo[0], lo[1], lo[2]
-    hix, hiy, hiz = hi[0], hi[1], hi[2]
     n_chunks = status.shape[0]
     half = 0.5 * dt
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
@@ -165,42 +178,15 @@ def _finish_chunk(c, dt, gravity, buf, chunk_bounds, positions, velocities, omeg
                 if not (math.isfinite(velocities[i, a]) and math.isfinite(omegas[i, a])):
                     status[c, 0], status[c, 1], status[c, 2] = NON_FINITE, i, a
                     break
-        if drift and status[c, 0] == OK:  # the next step's first half kick and drift,
-            # the operations of _kick_drift_chunk in its order (bit for bit the same)
-            vx = velocities[i, 0] + half * fx * im
-            vy = velocities[i, 1] + half * fy * im
-            vz = velocities[i, 2] + half * fz * im
-            velocities[i, 0] = vx
-            velocities[i, 1] = vy
-            velocities[i, 2] = vz
-            omegas[i, 0] += half * tx * ii
-            omegas[i, 1] += half * ty * ii
-            omegas[i, 2] += half * tz * ii
-            x = positions[i, 0] + dt * vx
-            y = positions[i, 1] + dt * vy
-            z = positions[i, 2] + dt * vz
-            positions[i, 0] = x
-            positions[i, 1] = y
-            positions[i, 2] = z
-            dx = x - xref[i, 0]
-            dy = y - xref[i, 1]
-            dz = z - xref[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
+        if drift and status[c, 0] == OK:  # the next step's first half kick and drift
+            x, y, z, d2 = _kick_drift_bead(i, dt, half, fx, fy, fz, tx, ty, tz, im, ii,
+                                           positions, velocities, omegas, xref)
             if d2 > max_disp_sq[c]:
                 max_disp_sq[c] = d2
             if drift_status[c, 0] == OK:
-                if not math.isfinite(x):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 0
-                elif not math.isfinite(y):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 1
-                elif not math.isfinite(z):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = NON_FINITE, i, 2
-                elif check_x and (x < lox or x > hix):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 0
-                elif check_y and (y < loy or y > hiy):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 1
-                elif check_z and (z < loz or z > hiz):
-                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = OUTSIDE, i, 2
+                code, axis = _drift_guard(x, y, z, periodic, lo, hi)
+                if code != OK:
+                    drift_status[c, 0], drift_status[c, 1], drift_status[c, 2] = code, i, axis
 
 
 def _make_finish(loop):
