@@ -1,7 +1,8 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
 count them per cell in one pass (:func:`classify_tube`); per-segment standard deviations of
 the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
-(:func:`label_areas`); the colour LUT (:func:`build_lut`).
+(:func:`label_areas`); the tube edge in a side profile (:func:`profile_crossing`); the
+colour LUT (:func:`build_lut`).
 
 Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
 the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
@@ -298,6 +299,48 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
 
 
 @njit(**JIT)
+def profile_crossing(profile, t, search_px):
+    """``tube._crossing`` compiled: ``(True, edge offset [px])``, or ``(False, 0.0)`` when the
+    profile holds no texture edge (same arithmetic, same result to the bit)."""
+    n = t.size
+    n_far = 0
+    for k in range(n):
+        if t[k] >= search_px / 2:
+            n_far += 1
+    if n_far == 0:
+        return False, 0.0
+    far = np.empty(n_far)
+    n_far = 0
+    for k in range(n):
+        if t[k] >= search_px / 2:
+            far[n_far] = profile[k]
+            n_far += 1
+    floor = np.median(far)
+    threshold = floor + max(3.0, 0.5 * floor)
+    start = -1
+    for k in range(n):
+        if t[k] < 0 and (start < 0 or profile[k] > profile[start]):
+            start = k
+    if start < 0 or profile[start] < threshold + 3.0:
+        return False, 0.0
+    k = start
+    while k + 1 < n and profile[k + 1] >= threshold:
+        k += 1
+    if k + 1 >= n:
+        return False, 0.0
+    dt = t[1] - t[0]
+    near = profile[k]
+    for q in range(max(0, k - int(round(2.0 / dt))), k + 1):
+        near = max(near, profile[q])
+    mid = 0.5 * (floor + near)
+    j = k
+    while j > start and profile[j] < mid:
+        j -= 1
+    f = (profile[j] - mid) / max(profile[j] - profile[j + 1], 1e-12)
+    return True, t[j] + min(max(f, 0.0), 1.0) * dt
+
+
+@njit(**JIT)
 def label_areas(labels, out):
     """Pixels per label of an int32 label image (``cv2.connectedComponents``): ``out[k]``
     += the count of label k (``out`` zeroed, one entry per label); returns 0."""
@@ -323,6 +366,32 @@ def segment_std(vals, n_seg, out):
     """
     n_t, n_pos, n_ch = vals.shape
     m = n_pos // n_seg
+    if n_ch == 3:
+        # the three channels in one walk over the positions (six independent sums; each
+        # channel's sums in the same order as below, so the same result to the bit)
+        for a in range(n_t):
+            row = vals[a]
+            for g in range(n_seg):
+                r1 = r2 = g1 = g2 = b1 = b2 = 0.0
+                for k in range(g * m, (g + 1) * m):
+                    v0 = float(row[k, 0])
+                    v1 = float(row[k, 1])
+                    v2 = float(row[k, 2])
+                    r1 += v0
+                    r2 += v0 * v0
+                    g1 += v1
+                    g2 += v1 * v1
+                    b1 += v2
+                    b2 += v2 * v2
+                total = 0.0
+                mean = r1 / m
+                total += max(r2 / m - mean * mean, 0.0)
+                mean = g1 / m
+                total += max(g2 / m - mean * mean, 0.0)
+                mean = b1 / m
+                total += max(b2 / m - mean * mean, 0.0)
+                out[a, g] = math.sqrt(total)
+        return
     for a in range(n_t):
         for g in range(n_seg):
             total = 0.0

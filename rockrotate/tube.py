@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import segment_std
+from .kernels import profile_crossing, segment_std
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -313,7 +313,14 @@ def _crossing(profile, t, search_px):
     offsets ``t`` [px] (> 0 outside). The walk starts at the most textured line inside and
     stops at the first line as smooth as the surroundings (``floor`` plus a margin); the edge
     is where the profile crosses halfway between the floor and the texture just inside.
+    Compiled: ``kernels.profile_crossing`` (:func:`_crossing_py` is this in NumPy).
     """
+    found, edge = profile_crossing(profile, t, float(search_px))
+    return float(edge) if found else None
+
+
+def _crossing_py(profile, t, search_px):
+    """:func:`_crossing` in NumPy (the reference of its compiled version)."""
     floor = float(np.median(profile[t >= search_px / 2]))
     threshold = floor + max(3.0, 0.5 * floor)
     inside = np.flatnonzero(t < 0)

@@ -251,3 +251,20 @@ def test_label_areas_are_the_component_statistics_areas():
     assert label_areas(comp, areas) == 0
     np.testing.assert_array_equal(areas, stats[:, cv2.CC_STAT_AREA])
     assert n > 100
+
+
+def test_segment_std_three_channel_walk_equals_the_per_channel_loop():
+    # the three-channel path sums each channel in the same order as the general loop (run
+    # here with a fourth, constant channel: its variance is exactly 0) - same bits
+    from rockrotate.kernels import segment_std
+
+    rng = np.random.default_rng(5)
+    vals = rng.integers(0, 256, (7, 96, 3)).astype(np.uint8)
+    fast = np.empty((7, 4))
+    segment_std(vals, 4, fast)
+    padded = np.concatenate([vals, np.full((7, 96, 1), 9, np.uint8)], axis=2)
+    plain = np.empty((7, 4))
+    segment_std(padded, 4, plain)
+    np.testing.assert_array_equal(fast, plain)
+    want = np.sqrt(vals.reshape(7, 4, 24, 3).astype(float).var(axis=2).sum(axis=2))
+    np.testing.assert_allclose(fast, want, rtol=1e-12)

@@ -59,3 +59,30 @@ def test_uniform_image_has_no_tube(rng):
     image = np.clip(120 + rng.normal(0, 3, (200, 300, 3)), 0, 255).astype(np.uint8)
     with pytest.raises(RockrotateError, match="no bead-filled tube"):
         find_tube(image, name="flat.png")
+
+
+def test_compiled_edge_crossing_is_the_numpy_one():
+    # side profiles like the tube finder's: textured inside (t < 0), a blended edge, a
+    # smooth wall; plus profiles with no edge (texture everywhere, or none): same edge to
+    # the bit, or None in both
+    from rockrotate.tube import _crossing, _crossing_py
+
+    rng = np.random.default_rng(11)
+    t = np.arange(-28.0, 28.0 + 0.125, 0.25)
+    checked = 0
+    for n in range(200):
+        edge = rng.uniform(-6.0, 6.0)
+        width = rng.uniform(0.3, 3.0)
+        level = rng.uniform(4.0, 60.0)
+        profile = level / (1.0 + np.exp((t - edge) / width)) + rng.uniform(0.0, 8.0)
+        profile = profile + rng.normal(0.0, rng.uniform(0.0, 2.0), t.size)
+        if n % 20 == 0:
+            profile = np.full(t.size, 30.0)        # no edge: texture everywhere
+        if n % 20 == 1:
+            profile = rng.uniform(0.0, 1.0, t.size)  # no texture
+        for sub in (t, t[::4]):
+            p = profile if sub is t else profile[::4]
+            want, got = _crossing_py(p, sub, 28.0), _crossing(p, sub, 28.0)
+            assert got == want
+            checked += want is not None
+    assert checked > 300
