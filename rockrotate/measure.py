@@ -356,13 +356,14 @@ def _median(values: NDArray) -> float:
     return float(np.mean(values[k - 1:k + 1]))
 
 
-def _window_faces(window) -> list[tuple[float, int]]:
-    """:func:`_lit_face_area` of colours A and B in one (labels, brightness) window."""
+def _window_tasks(window) -> list[tuple[NDArray, NDArray]]:
+    """The (mask, smoothed brightness) of colours A and B in one (labels, brightness) window,
+    for :func:`_lit_face_area`."""
     import cv2
 
     lab, w = window
     w = cv2.GaussianBlur(w, (0, 0), 1.0)
-    return [_lit_face_area(lab == k, w) for k in (1, 2)]
+    return [(lab == k, w) for k in (1, 2)]
 
 
 def _size_windows(tube: TubeGeometry) -> list[tuple[int, int]]:
@@ -419,11 +420,13 @@ def _size_check(model: ColourModel, prepared: list[_Prepared], windows=None
     with ThreadPoolExecutor(max_workers=2) as pool:
         for n, prep in enumerate(prepared):
             wins = _classified_windows(model, prep) if windows is None else windows[n]
-            # the windows' face statistics (OpenCV and NumPy release the GIL) on two threads
-            for areas in pool.map(_window_faces, wins):
-                for k, (area, count) in zip((1, 2), areas):
-                    if count >= 5:
-                        faces[k].append((area, count))
+            # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
+            # two threads, in window order
+            tasks = [task for win in wins for task in _window_tasks(win)]
+            areas = pool.map(lambda task: _lit_face_area(*task), tasks)
+            for k, (area, count) in zip((1, 2) * len(wins), areas):
+                if count >= 5:
+                    faces[k].append((area, count))
     typical = {}
     for k in (1, 2):
         if faces[k]:
