@@ -339,10 +339,13 @@ def _lit_face_area(mask, w) -> tuple[float, int]:
     areas = np.zeros(n, dtype=np.int64)
     label_areas(comp, areas)
     areas = areas[1:]
-    areas = areas[areas >= 3]
+    areas = np.sort(areas[areas >= 3])
     if areas.size == 0:
         return float("nan"), 0
-    return float(np.median(areas)), int(areas.size)
+    # area-weighted median: a large dark bead's lit face comes with thin rim fragments (a light
+    # neighbour's blur) that outnumber the faces and pull the plain median down
+    cumulative = np.cumsum(areas)
+    return float(areas[np.searchsorted(cumulative, 0.5 * cumulative[-1])]), int(areas.size)
 
 
 def _median(values: NDArray) -> float:
@@ -434,9 +437,12 @@ def _size_check(model: ColourModel, prepared: list[_Prepared], windows=None
             n = np.array([m for _, m in faces[k]], dtype=float)
             typical[k] = float(np.sum(a * n) / n.sum())
     if typical:
-        # lit face ~ (0.68 r)^2 pi for these shaded spheres; probe half a small radius away
-        radius = math.sqrt(min(typical.values()) / math.pi) / 0.68
-        model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 8)))
+        # lit face ~ (0.68 r)^2 pi for these shaded spheres; the dark-bead highlight rule
+        # probes about half the dark beads' radius away (the smaller beads' without that rule)
+        dark = None if model.dark_floor is None else int(model.dark_floor[0])
+        area = typical[dark] if dark in typical else min(typical.values())
+        radius = math.sqrt(area / math.pi) / 0.68
+        model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 12)))
     if 1 in typical and 2 in typical and typical[1] > typical[2]:
         return model.swapped(), True
     return model, False

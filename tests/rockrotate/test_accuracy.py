@@ -213,9 +213,6 @@ KNOWN_SWEEP_FAILURES = {
     "black_white": "I_s off by up to 0.024 (streamwise seed 10: the blurred rim of each white "
                    "bead against a void has the black beads' brightness and reads black), "
                    "fraction_a by 0.035",
-    "white_black": "fraction_a off by up to 0.114: A and B swapped by the lit-face size rule "
-                   "(thin rim fragments of the large black beads' faces); I_s within 0.018",
-    "cream_black": "fraction_a off by up to 0.078 (the same size-rule swap); I_s within 0.003",
 }
 
 
