@@ -1,6 +1,5 @@
 """`rockrotate analyze` in-process: the README's first command, flags and exit codes."""
 import json
-import shutil
 
 import pytest
 from _rr_painted import SAMPLE, paint
