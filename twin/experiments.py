@@ -606,6 +606,23 @@ def finished_verdict(out: Path, toml: str) -> dict | None:
     return json.loads(verdict.read_text(encoding="utf-8")) if verdict.exists() else None
 
 
+def write_finished(out: Path, spec: ExperimentSpec, table: pd.DataFrame, verdict: dict,
+                   toml: str) -> dict:
+    """Write a finished experiment's truth.csv, experiment.toml and verdict.json, then
+    ``twin.toml`` last (its presence marks the folder finished, :func:`finished_verdict`).
+
+    Returns ``verdict``.
+    """
+    from rockrotate.io.write import write_csv, write_json, write_text
+
+    out = Path(out)
+    write_csv(out / "truth.csv", table)
+    write_text(out / "experiment.toml", experiment_toml(spec))
+    write_json(out / "verdict.json", verdict)
+    write_text(out / "twin.toml", toml)
+    return verdict
+
+
 def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
                                photographs: bool = False, camera=None, progress=None) -> dict:
     """Run the continuum rung and write EXP: truth.csv, twin.toml, verdict.json, experiment.toml.
@@ -622,8 +639,6 @@ def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
 
     Returns the verdict dictionary written to ``EXP/verdict.json``.
     """
-    from rockrotate.io.write import write_csv, write_json, write_text
-
     out = Path(out)
     result = continuum_experiment(spec, config)
     parameters = dict(result.parameters)
@@ -633,18 +648,13 @@ def write_continuum_experiment(spec: ExperimentSpec, out, *, config=None,
         camera = camera or Camera()
         parameters["camera"] = camera.to_dict()
     toml = twin_toml(spec, parameters)
-    marker = out / "twin.toml"
     finished_verdict(out, toml)  # refuses a folder holding a different experiment
     verdict = {**result.verdict.to_dict(), "experiment": spec.experiment_metadata(),
                "source": "continuum model I_s series (same cell definition as photographs)"}
     table = result.table
     if photographs:
         table = _photographs(result, out, camera, progress)
-    write_csv(out / "truth.csv", table)
-    write_text(out / "experiment.toml", experiment_toml(spec))
-    write_json(out / "verdict.json", verdict)
-    write_text(marker, toml)
-    return verdict
+    return write_finished(out, spec, table, verdict, toml)
 
 
 def _photographs(result: ContinuumExperiment, out: Path, camera, progress) -> pd.DataFrame:
@@ -817,7 +827,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     Returns the verdict dictionary.
     """
     from rockrotate.classify import classify_series
-    from rockrotate.io.write import write_csv, write_json, write_text
+    from rockrotate.io.write import write_json
 
     from .config import Material, Tube
     from .engine import Simulation
@@ -831,7 +841,6 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     bead = Material(restitution=tube_config.restitution,
                     youngs_modulus=tube_config.youngs_modulus)
     toml = dem_twin_toml(spec, "tube_rung", tube_config, bead, tube, camera)
-    marker = out / "twin.toml"
     finished = finished_verdict(out, toml)
     if finished is not None:
         return finished
@@ -881,11 +890,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     table = _truth_from_disk(writer, spec.rocks, checkpoints)
     verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
                "source": "label images of the rendered photographs (tube rung)"}
-    write_csv(out / "truth.csv", table)
-    write_text(out / "experiment.toml", experiment_toml(spec))
-    write_json(out / "verdict.json", verdict)
-    write_text(marker, toml)
-    return verdict
+    return write_finished(out, spec, table, verdict, toml)
 
 
 def _truth_from_disk(writer: FolderWriter, rocks: int, checkpoints: Path) -> pd.DataFrame:

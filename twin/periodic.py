@@ -443,10 +443,10 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     finished leg. Returns the verdict dictionary.
     """
     from rockrotate.classify import classify_series
-    from rockrotate.io.write import write_bytes, write_csv, write_json, write_text
+    from rockrotate.io.write import write_bytes, write_json
 
-    from .experiments import (FolderWriter, _profiles, dem_twin_toml, experiment_toml,
-                              finished_verdict)
+    from .experiments import (FolderWriter, _profiles, dem_twin_toml, finished_verdict,
+                              write_finished)
     from .protocol import TRIALS
     from .render import Camera, render
     from .units import CM, MM
@@ -457,7 +457,6 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     side, length = spec.height_cm * CM, spec.length_cm * CM
     bead, tube = slice_materials(config, side)
     toml = dem_twin_toml(spec, "periodic_rung", config, bead, tube, camera)
-    marker = out / "twin.toml"
     finished = finished_verdict(out, toml)
     if finished is not None:
         return finished
@@ -505,11 +504,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     table = truth_table(writer, spec.rocks, checkpoints)
     verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
                "source": "label images of the rendered photographs (periodic rung)"}
-    write_csv(out / "truth.csv", table)
-    write_text(out / "experiment.toml", experiment_toml(spec))
-    write_json(out / "verdict.json", verdict)
-    write_text(marker, toml)
-    return verdict
+    return write_finished(out, spec, table, verdict, toml)
 
 
 def truth_table(writer, rocks: int, checkpoints: Path):
