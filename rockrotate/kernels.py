@@ -407,6 +407,16 @@ def segment_std(vals, n_seg, out):
             out[a, g] = math.sqrt(total)
 
 
+@njit(**JIT)
+def _chroma_score(means, precisions_u, log_norms_u, k, x0, x1):
+    """Log density of component ``k``'s chromaticity marginal at (u1, u2) = (x0, x1)."""
+    d0 = x0 - means[k, 0]
+    d1 = x1 - means[k, 1]
+    pu = precisions_u[k]
+    return log_norms_u[k] - 0.5 * (pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1
+                                   + 2.0 * pu[0, 1] * d0 * d1)
+
+
 @njit(**JIT_PARALLEL)
 def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, lut_axes, nu, nw,
               shade_floor, core_means, core_precision, bright, by_angle, dark, lut):
@@ -461,26 +471,16 @@ def build_lut(means, precisions, log_norms, precisions_u, log_norms_u, classes, 
                 mb = 0.0
                 top = -1e300
                 for k in range(k_count):
-                    if classes[k] == 0:
-                        continue
-                    d0 = x0 - means[k, 0]
-                    d1 = x1 - means[k, 1]
-                    pu = precisions_u[k]
-                    m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
-                    score = log_norms_u[k] - 0.5 * m
-                    if score > top:
-                        top = score
+                    if classes[k] != 0:
+                        top = max(top, _chroma_score(means, precisions_u, log_norms_u, k, x0, x1))
                 for k in range(k_count):
                     if classes[k] == 0:
                         continue
-                    d0 = x0 - means[k, 0]
-                    d1 = x1 - means[k, 1]
-                    pu = precisions_u[k]
-                    m = pu[0, 0] * d0 * d0 + pu[1, 1] * d1 * d1 + 2.0 * pu[0, 1] * d0 * d1
+                    p = math.exp(_chroma_score(means, precisions_u, log_norms_u, k, x0, x1) - top)
                     if classes[k] == 1:
-                        ma += math.exp(log_norms_u[k] - 0.5 * m - top)
+                        ma += p
                     else:
-                        mb += math.exp(log_norms_u[k] - 0.5 * m - top)
+                        mb += p
                 side_bright = 1 if ma >= mb else 2
                 if by_angle:
                     na = math.hypot(core_means[0, 0], core_means[0, 1])
