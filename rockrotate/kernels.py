@@ -101,15 +101,17 @@ def _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stop):
 
 
 @njit(**JIT)
-def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
-    """Pixels of A and B among ``pixels[col:col + k]`` (one image row), tube columns from
-    ``j`` (the hot loop: no labels, no context rule)."""
+def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3, t0, pitch):
+    """Pixels of A and B among ``pixels[col + t0:col + k:pitch]`` (one image row), tube
+    columns from ``j`` (the hot loop: no labels, no context rule)."""
     n_a = 0
     n_b = 0
     p0 = packed[0]
     p1 = packed[1]
     p2 = packed[2]
-    for t in range(k):
+    # a unit-step loop over the counted pixels (a strided range does not vectorise)
+    for u in range((k - t0 + pitch - 1) // pitch):
+        t = t0 + u * pitch
         c = col + t
         acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
         label = lut[_lut_index(acc, o1, o2, o3, shift[j + t])]
@@ -121,10 +123,10 @@ def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3):
 
 @njit(**JIT)
 def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab_row,
-               bright_row, dst, inv_fix_w, w_lo):
+               bright_row, dst, inv_fix_w, w_lo, t0, pitch):
     """:func:`_count_run` with the context rule, writing the labels and the brightness
     ``w - f`` of tube columns ``j .. j + k - 1`` into ``lab_row`` and ``bright_row`` from
-    index ``dst`` on."""
+    index ``dst`` on; counts the labels ``t0, t0 + pitch, ...`` of the run."""
     pixels = img[row]
     p0 = packed[0]
     p1 = packed[1]
@@ -148,7 +150,7 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
                                          lut, o1, o2, o3, sh[t], context)
     n_a = 0
     n_b = 0
-    for t in range(k):
+    for t in range(t0, k, pitch):
         n_a += labs[t] & 1
         n_b += labs[t] >> 1
     return n_a, n_b
@@ -156,7 +158,7 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
 
 @njit(**JIT_PARALLEL)
 def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
-                  labels, label_col, brightness, context):
+                  labels, label_col, brightness, context, pitch):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
@@ -201,12 +203,16 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         ``label`` when at least three of the four pixels ``distance`` px away (left, right,
         up, down) are ``label`` (a highlight on a dark bead is surrounded by the bead);
         label 0 disables this.
+    pitch : int >= 1
+        Counting lattice [px]: only tube pixels with ``i % pitch == j % pitch == pitch // 2``
+        are counted (a systematic point count of the areas; 1 counts every pixel). The label
+        image, when asked for, holds every pixel's label whatever the pitch.
 
     Returns
     -------
     int
-        Number of tube-frame pixels that fell outside the image (labelled 0), or -1 (nothing
-        done) when ``lut`` is not of the size above.
+        Number of counted (lattice) tube-frame pixels that fell outside the image (labelled
+        0), or -1 (nothing done) when ``lut`` is not of the size above or ``pitch`` < 1.
 
     Notes
     -----
@@ -215,8 +221,9 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     a steeply tilted row (runs shorter than ``RUN_MIN``) maps each pixel on its own. Both
     give the same labels.
     """
-    if lut.shape[0] != N_U * N_U * N_W:
+    if lut.shape[0] != N_U * N_U * N_W or pitch < 1:
         return -1
+    off = pitch // 2
     n_rows = row_cell.shape[0]
     n_cols = col_cell.shape[0]
     h = img.shape[0]
@@ -250,13 +257,16 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
         miss = 0
         for i in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
+            counted = i % pitch == off
+            # a row off the counting lattice is walked only for its labels
+            n_walk = n_cols if counted or some_labels else 0
             q = (i + 0.5) / n_rows - 0.5
             # the field along this row in fixed-point w bins, + 0.5 to round
             c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
             c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
             c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
             c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
-            for j in range(n_cols):
+            for j in range(n_walk):
                 p = (j + 0.5) * inv_cols - 0.5
                 # rounded by truncating a positive number (vectorises)
                 shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
@@ -264,13 +274,14 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
             by = oy + (i + 0.5) * cy + 0.5 * ay
             counts = row_counts[i]
             j = 0
-            while j < n_cols:
+            while j < n_walk:
                 # floor() of a non-negative coordinate is its truncation; negative is outside
                 yf = by + j * ay
                 xf = bx + j * ax
                 dst = label_col[j] if some_labels else -1
                 if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
-                    miss += 1
+                    if counted and j % pitch == off:
+                        miss += 1
                     if dst >= 0:
                         labels[i, dst] = 0
                         brightness[i, dst] = 0.0
@@ -282,17 +293,25 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 k = 1
                 if runs:
                     k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, ends[j])
+                # the run's first counted pixel (k: none)
+                t0 = k
+                if counted:
+                    t0 = (off - j) % pitch
                 if dst >= 0:
-                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                          context, labels[i], brightness[i], dst, 1.0 / fix_w,
-                                          w_lo)
+                    n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                      context, labels[i], brightness[i], dst, 1.0 / fix_w,
+                                      w_lo, t0, pitch)
+                elif t0 >= k:
+                    n_ab = (0, 0)
                 elif ctx_label > 0:
-                    n_a, n_b = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                          context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo)
+                    n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                      context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo,
+                                      t0, pitch)
                 else:
-                    n_a, n_b = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3)
-                counts[cell, 0] += n_a
-                counts[cell, 1] += n_b
+                    n_ab = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3,
+                                      t0, pitch)
+                counts[cell, 0] += n_ab[0]
+                counts[cell, 1] += n_ab[1]
                 j += k
         outside += miss
     return outside

@@ -30,6 +30,8 @@ __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
 SAMPLE_PIXELS = 8_000   # tube pixels drawn to fit the colour model [-]
 CONTEXT_PX = 3           # default probe distance of the dark-bead highlight rule [px]
 _SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones
+PITCH_PER_RADIUS = 3.0   # the counting lattice's pitch is at most the small beads' radius / 3
+MAX_PITCH = 4            # coarsest counting lattice [px]
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,8 @@ class ImageMeasurement:
         C_i [-]; NaN exactly where ``useful`` is False.
     useful : ndarray of shape (R, C), bool
     count_a, count_b : ndarray of shape (R, C), int64
-        Bead pixels of A and B per cell [px].
+        Bead pixels of A and B per cell [px]: the counting lattice's points times
+        ``count_pitch ** 2`` (every pixel at pitch 1).
     grid : (int, int)
         (rows, cols).
     tube : TubeGeometry
@@ -66,6 +69,9 @@ class ImageMeasurement:
     illumination : tuple of float
         Coefficients of the fitted log-illumination field over the tube frame
         (``segment`` polynomial terms), to reproduce the classification.
+    count_pitch : int
+        Pitch of the counting lattice [px]: the counts are of every ``count_pitch``-th pixel
+        of every ``count_pitch``-th tube row (:func:`count_pitch`); 1 counts every pixel.
     """
 
     intensity_of_segregation: float
@@ -83,6 +89,7 @@ class ImageMeasurement:
     labels: NDArray[np.uint8] | None = field(default=None, repr=False)
     path: str | None = None
     illumination: tuple = field(default=(), repr=False)
+    count_pitch: int = 1
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (NaN as None)."""
@@ -94,6 +101,7 @@ class ImageMeasurement:
                     concentrations=conc, count_a=self.count_a.tolist(),
                     count_b=self.count_b.tolist(), useful=self.useful.tolist(),
                     tube=self.tube.to_dict(), scale=float(self.scale),
+                    count_pitch=int(self.count_pitch),
                     colour_a=self.model.colour_a if self.model else None,
                     colour_b=self.model.colour_b if self.model else None)
 
@@ -203,7 +211,7 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                         grid=(1, 1), labels: bool = False, brightness: bool = False,
-                        order: str = "rgb", label_columns=None):
+                        order: str = "rgb", pitch: int = 1):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -220,15 +228,14 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         Also return (after the labels) the illumination-corrected log brightness image.
     order : {"rgb", "bgr"}
         Channel order of ``rgb`` (``"bgr"``: OpenCV's, classified without a channel swap).
-    label_columns : ndarray of int, optional
-        Sorted distinct tube columns: with ``labels``, the label (and brightness) image holds
-        only these columns, side by side, instead of all.
+    pitch : int
+        Counting lattice [px]: count every ``pitch``-th pixel of every ``pitch``-th tube row
+        (``kernels.classify_tube``); the label image keeps every pixel.
 
     Returns
     -------
     count_a, count_b : ndarray of shape (rows, cols), int64
-    label_image : ndarray of shape tube.shape (or (height_px, len(label_columns))), uint8,
-        or None
+    label_image : ndarray of shape tube.shape, uint8, or None
     """
     from .kernels import classify_tube
 
@@ -240,15 +247,10 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
     frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3], axes[2]])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
-    if not labels:
-        label_col, shape = np.zeros(0, dtype=np.int64), (1, 1)
-    elif label_columns is None:
+    if labels:
         label_col, shape = np.arange(tube.length_px, dtype=np.int64), tube.shape
     else:
-        chosen = np.asarray(label_columns, dtype=np.int64)
-        label_col = np.full(tube.length_px, -1, dtype=np.int64)
-        label_col[chosen] = np.arange(chosen.size)
-        shape = (tube.height_px, chosen.size)
+        label_col, shape = np.zeros(0, dtype=np.int64), (1, 1)
     out = np.zeros(shape, dtype=np.uint8)
     bright = np.zeros(shape, dtype=np.float32)
     context = np.zeros(3, dtype=np.int64)
@@ -258,7 +260,8 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
     status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
-                           row_cell, col_cell, row_counts, out, label_col, bright, context)
+                           row_cell, col_cell, row_counts, out, label_col, bright, context,
+                           int(pitch))
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
                               f"classification kernel")
@@ -376,12 +379,6 @@ def _size_windows(tube: TubeGeometry) -> list[tuple[int, int]]:
     return [(int(start), width) for start in np.unique(starts)]
 
 
-def _size_columns(tube: TubeGeometry) -> NDArray[np.int64]:
-    """Sorted distinct tube columns of the size-check windows (:func:`_size_windows`)."""
-    return np.unique(np.concatenate([np.arange(start, start + width)
-                                     for start, width in _size_windows(tube)]))
-
-
 def _classified_windows(model: ColourModel, prep: _Prepared) -> list:
     """The size-check windows' (labels, brightness), each classified on its own."""
     tube = prep.tube
@@ -396,40 +393,25 @@ def _classified_windows(model: ColourModel, prep: _Prepared) -> list:
     return windows
 
 
-def _windows_of(tube: TubeGeometry, lab, bright, columns=None) -> list:
-    """The size-check windows cut from a label and brightness image of the tube columns
-    ``columns`` (all when None) side by side (``classify_tube_frame(label_columns=...)``)."""
-    windows = []
-    for start, width in _size_windows(tube):
-        at = start if columns is None else int(np.searchsorted(columns, start))
-        windows.append((np.ascontiguousarray(lab[:, at:at + width]),
-                        np.ascontiguousarray(bright[:, at:at + width])))
-    return windows
+def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
+    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+    return _size_check(model, prepared)[0]
 
 
-def _size_ab(model: ColourModel, prepared: list[_Prepared], windows=None) -> ColourModel:
-    """Make A the colour of the smaller beads (median lit-face area in a few tube windows).
-
-    ``windows``: per image, its size-check windows' (labels, brightness) already classified
-    with ``model`` (:func:`_windows_of`); classified here when None.
-    """
-    return _size_check(model, prepared, windows)[0]
-
-
-def _size_check(model: ColourModel, prepared: list[_Prepared], windows=None
-                ) -> tuple[ColourModel, bool]:
-    """:func:`_size_ab`, and whether it exchanged A and B."""
+def _size_check(model: ColourModel, prepared: list[_Prepared]
+                ) -> tuple[ColourModel, bool, float]:
+    """:func:`_size_ab`, whether it exchanged A and B, and the smaller beads' radius [px]
+    (NaN when neither colour showed enough beads)."""
     faces = {1: [], 2: []}
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        for n, prep in enumerate(prepared):
-            wins = _classified_windows(model, prep) if windows is None else windows[n]
-            # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
-            # two threads, in window order
-            tasks = [task for win in wins for task in _window_tasks(win)]
-            areas = pool.map(lambda task: _lit_face_area(*task), tasks)
-            for k, (area, count) in zip((1, 2) * len(wins), areas):
-                if count >= 5:
-                    faces[k].append((area, count))
+    for prep in prepared:
+        wins = _classified_windows(model, prep)
+        # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
+        # two threads, in window order
+        tasks = [task for win in wins for task in _window_tasks(win)]
+        areas = _POOL.map(lambda task: _lit_face_area(*task), tasks)
+        for k, (area, count) in zip((1, 2) * len(wins), areas):
+            if count >= 5:
+                faces[k].append((area, count))
     typical = {}
     for k in (1, 2):
         if faces[k]:
@@ -437,15 +419,46 @@ def _size_check(model: ColourModel, prepared: list[_Prepared], windows=None
             n = np.array([m for _, m in faces[k]], dtype=float)
             typical[k] = float(np.sum(a * n) / n.sum())
     if typical:
-        # lit face ~ (0.68 r)^2 pi for these shaded spheres; the dark-bead highlight rule
-        # probes about half the dark beads' radius away (the smaller beads' without that rule)
+        # the dark-bead highlight rule probes about half the dark beads' radius away (the
+        # smaller beads' without that rule)
         dark = None if model.dark_floor is None else int(model.dark_floor[0])
-        area = typical[dark] if dark in typical else min(typical.values())
-        radius = math.sqrt(area / math.pi) / 0.68
+        radius = _face_radius(typical[dark] if dark in typical else min(typical.values()))
         model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 12)))
+    small = _face_radius(min(typical.values())) if typical else float("nan")
     if 1 in typical and 2 in typical and typical[1] > typical[2]:
-        return model.swapped(), True
-    return model, False
+        return model.swapped(), True, small
+    return model, False, small
+
+
+def _face_radius(area: float) -> float:
+    """Bead radius [px] of a typical lit-face area [px]: lit face ~ pi (0.68 r)^2 for these
+    shaded spheres."""
+    return math.sqrt(area / math.pi) / 0.68
+
+
+def _checked_pitch(pitch) -> int:
+    """A user's counting pitch as an int >= 1 [px]."""
+    if isinstance(pitch, bool) or not isinstance(pitch, (int, np.integer)) or pitch < 1:
+        raise RockrotateError(f"count_pitch_px must be an integer >= 1, got {pitch!r}")
+    return int(pitch)
+
+
+def count_pitch(radius_px: float) -> int:
+    """Pitch [px] of the counting lattice for small beads of radius ``radius_px`` [px].
+
+    A systematic point count estimates each cell's areas without bias; with the pitch at
+    most r / ``PITCH_PER_RADIUS`` a small bead's cross-section holds about pi 3^2 ~ 28 lattice
+    points or more, and the counting error of I_s stays below 1e-3 (painted beads, r = 7 px:
+    <= 2e-4 at pitch 2 and 3). At most ``MAX_PITCH``; 1 (every pixel) when the size is
+    unknown.
+    """
+    if not radius_px > 0:   # also NaN
+        return 1
+    return int(min(max(radius_px // PITCH_PER_RADIUS, 1), MAX_PITCH))
+
+
+# the size check's face statistics: two threads, kept for the process (no start-up per image)
+_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rockrotate-size")
 
 
 _SWAP_LABELS = np.array([0, 2, 1], dtype=np.uint8)
@@ -494,7 +507,7 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
                   calibration: ColourModel | str | os.PathLike | None = None, scale: float = 1.0,
                   cell_px=None, min_bead_fraction: float = MIN_BEAD_FRACTION,
                   min_bead_pixels: float = 1, return_labels: bool = False,
-                  seed: int = 0) -> ImageMeasurement:
+                  seed: int = 0, count_pitch_px: int | None = None) -> ImageMeasurement:
     """Intensity of segregation of one tube photograph.
 
     Parameters
@@ -521,6 +534,10 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         Keep the tube-frame label image in the result.
     seed : int
         Seed of the colour-model fit.
+    count_pitch_px : int, optional
+        Pitch of the counting lattice [px] (1: count every pixel); by default
+        :func:`count_pitch` of the small beads' radius from the bead-size check, and 1 when
+        that check does not run (a calibration or nominal colours given).
 
     Returns
     -------
@@ -544,31 +561,25 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
     else:
         model = fit_samples([prep.sample], colors=colors, seed=seed)
         coef = prep.sample.coef
-        if colors is None and model.dark_floor is not None:
-            # the main pass's dark-bead context rule needs the size check's probe distance
-            model = _size_ab(model, [prep])
-    if calibration is None and colors is None and model.dark_floor is None:
-        # one pass: the counts and the size-check windows' labels; the check's exchange of
-        # A and B then exchanges the counts (the exchanged model's table is the same table
-        # with labels 1 and 2 exchanged, and without a context rule no label depends on
-        # another)
-        columns = None if return_labels else _size_columns(prep.tube)
-        count_a, count_b, labels, bright = classify_tube_frame(
-            prep.rgb, prep.tube, model, coef, grid=(rows, cols), labels=True, brightness=True,
-            order=prep.order, label_columns=columns)
-        windows = _windows_of(prep.tube, labels, bright, columns)
-        model, swapped = _size_check(model, [prep], [windows])
-        del windows, bright
-        if swapped:
-            count_a, count_b = count_b, count_a
-            if return_labels:
-                labels = _SWAP_LABELS[labels]
-        if not return_labels:
-            labels = None
-    else:
-        count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
-                                                       grid=(rows, cols), labels=return_labels,
-                                                       order=prep.order)
+    checked, swap, radius = model, False, float("nan")
+    if calibration is None and colors is None:
+        # which colour is the small beads' and how large they are, from a few tube windows
+        checked, swap, radius = _size_check(model, [prep])
+        if model.dark_floor is not None:
+            # the dark-bead context rule needs the checked model's probe distance
+            model, swap = checked, False
+    pitch = count_pitch(radius) if count_pitch_px is None else _checked_pitch(count_pitch_px)
+    # without a context rule no label depends on another, and the exchanged model's table is
+    # this table with labels 1 and 2 exchanged: count with it and exchange the counts
+    count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
+                                                   grid=(rows, cols), labels=return_labels,
+                                                   order=prep.order, pitch=pitch)
+    if swap:
+        count_a, count_b = count_b, count_a
+        labels = None if labels is None else _SWAP_LABELS[labels]
+    model = checked
+    # each lattice point stands for pitch^2 pixels: counts stay in pixels (min_bead_pixels)
+    count_a, count_b = count_a * pitch ** 2, count_b * pitch ** 2
     if count_a.sum() + count_b.sum() == 0:
         raise RockrotateError(f"{prep.name}: no bead pixels found in the tube region")
     rule = dict(min_bead_fraction=min_bead_fraction, min_bead_pixels=min_bead_pixels)
@@ -583,4 +594,4 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         cells_used=int(useful.sum()), concentrations=concentrations(count_a, count_b, useful),
         useful=useful, count_a=count_a, count_b=count_b, grid=(rows, cols), tube=prep.tube,
         scale=float(scale), model=model, labels=labels, path=prep.path,
-        illumination=tuple(float(c) for c in coef))
+        illumination=tuple(float(c) for c in coef), count_pitch=pitch)

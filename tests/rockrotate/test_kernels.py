@@ -42,8 +42,10 @@ def _frame(tube):
     return np.array([o[0], o[1], a[0], a[1], c[0], c[1], AXES[3], AXES[2]])
 
 
-def _oracle(img, lut, tube, grid, context):
-    """Labels and counts of every tube pixel, one pixel at a time (vectorised NumPy)."""
+def _oracle(img, lut, tube, grid, context, pitch=1):
+    """Labels of every tube pixel, one pixel at a time (vectorised NumPy), and the counts of
+    the pixels on the counting lattice of ``pitch`` (rows and columns ``pitch // 2`` mod
+    ``pitch``)."""
     packed, offsets, fix_w = _packed_tables(8 if img.dtype == np.uint8 else 16, AXES)
     n_rows, n_cols = tube.shape
     ox, oy, ax, ay, cx, cy = _frame(tube)[:6]
@@ -83,16 +85,18 @@ def _oracle(img, lut, tube, grid, context):
         labels = np.where(rule, want, labels)
     labels = np.where(inside, labels, 0).astype(np.uint8)
     row_cell, col_cell = cell_index(tube.shape, grid)
+    lattice = np.zeros(labels.shape, bool)
+    lattice[pitch // 2::pitch, pitch // 2::pitch] = True
     counts = np.zeros((*grid, 2), np.int64)
     for k in (1, 2):
         np.add.at(counts[..., k - 1], (np.broadcast_to(row_cell[:, None], labels.shape),
                                        np.broadcast_to(col_cell[None, :], labels.shape)),
-                  labels == k)
+                  (labels == k) & lattice)
     brightness = np.where(inside, f3 / fix_w + AXES[2], 0.0)
-    return labels, counts, brightness, int((~inside).sum())
+    return labels, counts, brightness, int((~inside & lattice).sum())
 
 
-def _kernel(kernel, img, lut, tube, grid, context, write_labels):
+def _kernel(kernel, img, lut, tube, grid, context, write_labels, pitch=1):
     packed, offsets, _ = _packed_tables(8 if img.dtype == np.uint8 else 16, AXES)
     row_cell, col_cell = cell_index(tube.shape, grid)
     counts = np.zeros((tube.height_px, grid[1], 2), np.int64)
@@ -102,7 +106,7 @@ def _kernel(kernel, img, lut, tube, grid, context, write_labels):
     label_col = np.arange(tube.length_px) if write_labels else np.zeros(0, np.int64)
     outside = kernel(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(), offsets,
                      row_cell, col_cell, counts, labels, label_col, bright,
-                     np.asarray(context, np.int64))
+                     np.asarray(context, np.int64), pitch)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     return labels, np.add.reduceat(counts, edges, axis=0), bright, outside
 
@@ -126,16 +130,19 @@ TUBES = {
 
 @pytest.mark.parametrize("name", sorted(TUBES))
 @pytest.mark.parametrize("context", [(0, 0, 3), (2, 40 << FIX_BITS, 2)])
-def test_kernel_labels_and_counts_equal_the_per_pixel_oracle(scene, name, context):
+@pytest.mark.parametrize("pitch", [1, 2, 3])
+def test_kernel_labels_and_counts_equal_the_per_pixel_oracle(scene, name, context, pitch):
     img, lut = scene
     tube = TUBES[name]
     grid = (3, 4)
-    want_labels, want_counts, want_bright, want_out = _oracle(img, lut, tube, grid, context)
-    assert want_counts.sum() > 100
-    # counting alone (the run path of a nearly level tube) and with the label image
+    want_labels, want_counts, want_bright, want_out = _oracle(img, lut, tube, grid, context,
+                                                              pitch)
+    assert want_counts.sum() > 100 // pitch ** 2
+    # counting alone (the run path of a nearly level tube) and with the label image (every
+    # pixel labelled, the lattice's counted)
     for write in (False, True):
         labels, counts, bright, outside = _kernel(classify_tube, img, lut, tube, grid, context,
-                                                  write)
+                                                  write, pitch)
         np.testing.assert_array_equal(counts, want_counts)
         assert outside == want_out
         if write:
@@ -150,10 +157,11 @@ def test_kernel_equals_its_python_version(scene, name):
     sub = TubeGeometry(origin_xy=tube.origin_xy, angle_deg=tube.angle_deg, length_px=40,
                        height_px=12)
     context = (2, 40 << FIX_BITS, 2)
-    fast = _kernel(classify_tube, img, lut, sub, (2, 3), context, True)
-    plain = _kernel(classify_tube.py_func, img, lut, sub, (2, 3), context, True)
-    for a, b in zip(fast[:2], plain[:2]):
-        np.testing.assert_array_equal(a, b)
+    for pitch in (1, 2):
+        fast = _kernel(classify_tube, img, lut, sub, (2, 3), context, True, pitch)
+        plain = _kernel(classify_tube.py_func, img, lut, sub, (2, 3), context, True, pitch)
+        for a, b in zip(fast[:2], plain[:2]):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_sixteen_bit_tables_give_the_eight_bit_labels_at_full_scale(scene):
@@ -171,7 +179,7 @@ def test_sixteen_bit_tables_give_the_eight_bit_labels_at_full_scale(scene):
     assert np.mean(labels != eight) <= 0.01
 
 
-def test_wrong_lut_size_is_refused(scene):
+def test_wrong_lut_size_or_pitch_is_refused(scene):
     img, lut = scene
     tube = TUBES["level"]
     packed, offsets, _ = _packed_tables(8, AXES)
@@ -180,7 +188,12 @@ def test_wrong_lut_size_is_refused(scene):
                            row_cell, col_cell, np.zeros((60, 1, 2), np.int64),
                            np.zeros((1, 1), np.uint8), np.zeros(0, np.int64),
                            np.zeros((1, 1), np.float32),
-                           np.zeros(3, np.int64))
+                           np.zeros(3, np.int64), 1)
+    assert status == -1
+    status = classify_tube(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(),
+                           offsets, row_cell, col_cell, np.zeros((60, 1, 2), np.int64),
+                           np.zeros((1, 1), np.uint8), np.zeros(0, np.int64),
+                           np.zeros((1, 1), np.float32), np.zeros(3, np.int64), 0)
     assert status == -1
 
 
@@ -232,7 +245,7 @@ def test_label_image_of_chosen_columns_is_those_columns_of_the_full_one(scene, n
     label_col[columns] = np.arange(columns.size)
     classify_tube(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(), offsets,
                   row_cell, col_cell, counts, labels, label_col, bright,
-                  np.asarray(context, np.int64))
+                  np.asarray(context, np.int64), 1)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     np.testing.assert_array_equal(np.add.reduceat(counts, edges, axis=0), want_counts)
     np.testing.assert_array_equal(labels, want_labels[:, columns])

@@ -30,11 +30,16 @@ def test_clean_tube_within_the_issue_gate(painted, result):
     assert result.cells_used == truth.cells_used == 80
 
 
-def test_counts_are_the_counts_of_the_label_image(result):
-    # one pass fills both: cell_counts of the returned labels are the reported counts
-    count_a, count_b = cell_counts(result.labels, result.grid)
-    np.testing.assert_array_equal(count_a, result.count_a)
-    np.testing.assert_array_equal(count_b, result.count_b)
+def test_counts_are_the_counts_of_the_label_image_on_the_lattice(result):
+    # one pass fills both: cell_counts of the returned labels on the counting lattice, times
+    # pitch^2, are the reported counts
+    pitch = result.count_pitch
+    assert pitch == 2   # the painter's small beads: 7 px radius
+    lattice = np.zeros(result.labels.shape, bool)
+    lattice[pitch // 2::pitch, pitch // 2::pitch] = True
+    count_a, count_b = cell_counts(np.where(lattice, result.labels, 0), result.grid)
+    np.testing.assert_array_equal(count_a * pitch ** 2, result.count_a)
+    np.testing.assert_array_equal(count_b * pitch ** 2, result.count_b)
     assert result.labels.shape == result.tube.shape
 
 
@@ -138,35 +143,66 @@ def test_sixteen_bit_input_measures_like_eight_bit(painted, result):
 @pytest.mark.parametrize("seed, pattern, colors, swaps", [
     (4, "partial", ("#d03a2f", "#2f5fd0"), True), (3, "mixed", ("#e0c020", "#7030a0"), False),
     (12, "partial", ("#202020", "#f0f0f0"), None)])
-def test_size_check_on_the_counting_pass_is_the_separate_check(paint, seed, pattern, colors,
-                                                                swaps):
-    # the bead-size check reads its windows' labels from the counting pass and exchanges the
-    # counts afterwards; the result must be, to the bit, that of classifying the windows on
-    # their own first (the check before this change) and then counting with the decided
-    # model - with and without the label image, when the fit's first colour is the large
-    # bead (swaps), when it is not, and for a black/white pair (dark-bead context rule:
-    # the windows are still classified first, the rule needs their probe distance)
-    from rockrotate.measure import _prepare, _size_check, classify_tube_frame
+def test_counts_are_those_of_the_checked_model_on_the_lattice(paint, seed, pattern, colors,
+                                                              swaps):
+    # measure_image counts with the fitted model and exchanges the counts when the size check
+    # exchanges A and B; the result must be, to the bit, that of counting with the checked
+    # model on the lattice of the check's pitch (times pitch^2) - with and without the label
+    # image, when the fit's first colour is the large bead (swaps), when it is not, and for
+    # a black/white pair (dark-bead context rule: counted with the checked model itself)
+    from rockrotate.measure import _prepare, _size_check, classify_tube_frame, count_pitch
     from rockrotate.segment import fit_samples
 
     image = paint(seed=seed, pattern=pattern, colors=colors, **TUBE).image
     prep = _prepare(image, roi=None, scale=1.0)
     fitted = fit_samples([prep.sample], seed=0)
-    model, swapped = _size_check(fitted, [prep])
+    model, swapped, radius = _size_check(fitted, [prep])
     assert (fitted.dark_floor is not None) == (swaps is None)
     if swaps is not None:
         assert swapped == swaps
+    pitch = count_pitch(radius)
+    assert pitch == 2   # the painter's small beads: 7 px radius
     want_a, want_b, want_labels = classify_tube_frame(prep.rgb, prep.tube, model,
-                                                      prep.sample.coef, grid=GRID, labels=True)
+                                                      prep.sample.coef, grid=GRID, labels=True,
+                                                      pitch=pitch)
     for labels in (False, True):
         got = measure_image(image, grid=GRID, return_labels=labels)
-        np.testing.assert_array_equal(got.count_a, want_a)
-        np.testing.assert_array_equal(got.count_b, want_b)
+        assert got.count_pitch == pitch
+        np.testing.assert_array_equal(got.count_a, want_a * pitch ** 2)
+        np.testing.assert_array_equal(got.count_b, want_b * pitch ** 2)
         assert got.model == model
         if labels:
             np.testing.assert_array_equal(got.labels, want_labels)
         else:
             assert got.labels is None
+
+
+def test_counting_lattice_changes_I_s_by_less_than_its_point_count_error(paint):
+    # a systematic point count at the automatic pitch against counting every pixel. A bead's
+    # lattice count errs by about sqrt(R) of its pi R^2 points (R = r / pitch = 3.5 here:
+    # ~5 %), independently between beads; this small tube holds ~500 beads of each colour,
+    # so the fraction of A moves by ~0.5 x 5 % / sqrt(500) ~ 1e-3 (1 sigma; 3 sigma 3e-3), a
+    # camera frame's ~60,000 beads ten times less; I_s, a sum over cells, moves less still
+    image = paint(seed=5, pattern="partial", **TUBE).image
+    auto = measure_image(image, grid=GRID)
+    every = measure_image(image, grid=GRID, count_pitch_px=1)
+    assert auto.count_pitch == 2 and every.count_pitch == 1
+    assert abs(auto.intensity_of_segregation - every.intensity_of_segregation) <= 1e-3
+    assert abs(auto.fraction_a - every.fraction_a) <= 3e-3
+
+
+@pytest.mark.parametrize("radius, pitch", [(float("nan"), 1), (0.0, 1), (2.9, 1), (3.5, 1),
+                                           (6.0, 2), (7.4, 2), (9.0, 3), (12.5, 4), (40.0, 4)])
+def test_count_pitch_keeps_a_third_of_the_small_radius(radius, pitch):
+    from rockrotate.measure import count_pitch
+
+    assert count_pitch(radius) == pitch
+
+
+@pytest.mark.parametrize("bad", [0, -2, 1.5, "2", True])
+def test_bad_count_pitch_is_refused(painted, bad):
+    with pytest.raises(ValueError, match="count_pitch_px"):
+        measure_image(painted.image, grid=GRID, count_pitch_px=bad)
 
 
 @pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
