@@ -236,6 +236,8 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     ctx_label = context[0]
     runs = abs(ay) * RUN_MIN <= 1.0 and (1.0 - ax) * RUN_MIN <= 1.0
     some_labels = label_col.shape[0] > 0
+    j_step = 1 if some_labels or ctx_label > 0 else pitch
+    j_first = off if j_step > 1 else 0
     # a run ends at a cell's last column and where the written label columns start, stop
     # or jump
     ends = np.empty(n_cols, dtype=np.int64)
@@ -266,7 +268,9 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
             c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
             c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
             c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
-            for j in range(n_walk):
+            # (counting alone reads the shift of the lattice's columns only)
+            for u in range((n_walk - j_first + j_step - 1) // j_step):
+                j = j_first + u * j_step
                 p = (j + 0.5) * inv_cols - 0.5
                 # rounded by truncating a positive number (vectorises)
                 shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
@@ -362,12 +366,78 @@ def profile_crossing(profile, t, search_px):
 @njit(**JIT)
 def label_areas(labels, out):
     """Pixels per label of an int32 label image (``cv2.connectedComponents``): ``out[k]``
-    += the count of label k (``out`` zeroed, one entry per label); returns 0."""
+    += the count of label k > 0 (``out`` zeroed, one entry per label; the background's
+    ``out[0]`` is left alone: counting it serialises on one entry); returns 0."""
     for i in range(labels.shape[0]):
         row = labels[i]
         for j in range(labels.shape[1]):
-            out[row[j]] += 1
+            if row[j] != 0:
+                out[row[j]] += 1
     return 0
+
+
+_FACE_BINS = 4096          # histogram bins of the median search in :func:`lit_face`
+_FACE_W = (-16.0, 8.0)     # their range of log brightness (beyond it: the end bins) [-]
+
+
+@njit(**JIT)
+def _face_bin(v):
+    """Histogram bin of a log brightness ``v`` (monotonic: order-preserving)."""
+    b = int((v - _FACE_W[0]) * ((_FACE_BINS - 1) / (_FACE_W[1] - _FACE_W[0])))
+    return min(max(b, 0), _FACE_BINS - 1)
+
+
+@njit(**JIT)
+def lit_face(lab, k, w, face):
+    """Lit-face mask of colour ``k``: ``face = (lab == k) & (w >= median(w[lab == k]))``
+    (uint8 0/1, ``np.median``'s value: the mean of the two middle values, in float32, for an
+    even count), written when colour ``k`` has at least 20 pixels; returns that count.
+
+    The median is selected exactly: a histogram of ``_FACE_BINS`` bins finds the bins of the
+    middle ranks, and only those bins' values are sorted.
+    """
+    n = 0
+    hist = np.zeros(_FACE_BINS, dtype=np.int64)
+    for i in range(lab.shape[0]):
+        for j in range(lab.shape[1]):
+            if lab[i, j] == k:
+                n += 1
+                hist[_face_bin(w[i, j])] += 1
+    if n < 20:
+        return n
+    # bins holding the ranks (n - 1) // 2 and n // 2 (0-based), and the ranks before them
+    r1 = (n - 1) // 2
+    r2 = n // 2
+    b1 = -1
+    b2 = -1
+    below = 0
+    before = 0
+    for b in range(_FACE_BINS):
+        if b1 < 0 and below + hist[b] > r1:
+            b1 = b
+            before = below
+        if below + hist[b] > r2:
+            b2 = b
+            break
+        below += hist[b]
+    picked = np.empty(hist[b1:b2 + 1].sum(), dtype=np.float32)
+    m = 0
+    for i in range(lab.shape[0]):
+        for j in range(lab.shape[1]):
+            if lab[i, j] == k:
+                b = _face_bin(w[i, j])
+                if b1 <= b <= b2:
+                    picked[m] = w[i, j]
+                    m += 1
+    chosen = np.sort(picked)
+    level = chosen[r1 - before]
+    if r2 != r1:
+        level = np.float32(np.float32(chosen[r1 - before] + chosen[r2 - before])
+                           / np.float32(2.0))
+    for i in range(lab.shape[0]):
+        for j in range(lab.shape[1]):
+            face[i, j] = 1 if lab[i, j] == k and w[i, j] >= level else 0
+    return n
 
 
 @njit(**JIT)

@@ -11,7 +11,6 @@ import dataclasses
 import functools
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,6 +22,7 @@ from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of
                      lacey_index, useful_cells)
 from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
 from .segment import lookup_table, poly_matrix
+from .threads import POOL
 from .tube import TubeGeometry, find_tube, tube_from_roi
 
 __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
@@ -321,22 +321,22 @@ def _packed_tables(bits: int, axes: tuple, order: str = "rgb"):
     return packed, offsets, w_scale * one
 
 
-def _lit_face_area(mask, w) -> tuple[float, int]:
-    """Median area [px] of the lit faces of the beads in ``mask``, and how many were seen.
+def _lit_face_area(lab, k, w) -> tuple[float, int]:
+    """Median area [px] of the lit faces of the beads of colour ``k`` in the label image
+    ``lab``, and how many were seen.
 
     A bead is a shaded sphere: its lit face (pixels of its colour at least as bright as the
-    colour's median) is one blob, separated from the neighbours' faces by their darker rims,
-    so the blob area scales with the bead's cross-section whether or not beads of one colour
-    touch. ``w`` is the log brightness, smoothed against sensor noise.
+    colour's median, ``kernels.lit_face``) is one blob, separated from the neighbours' faces
+    by their darker rims, so the blob area scales with the bead's cross-section whether or
+    not beads of one colour touch. ``w`` is the log brightness, smoothed against sensor noise.
     """
     import cv2
 
-    from .kernels import label_areas
+    from .kernels import label_areas, lit_face
 
-    if np.count_nonzero(mask) < 20:
+    face = np.empty(lab.shape, dtype=np.uint8)
+    if lit_face(lab, k, w, face) < 20:
         return float("nan"), 0
-    level = _median(w[mask])
-    face = (mask & (w >= level)).astype(np.uint8)
     # component areas by counting labels (a third of the time of the statistics call)
     n, comp = cv2.connectedComponents(face, connectivity=4, ltype=cv2.CV_32S)
     areas = np.zeros(n, dtype=np.int64)
@@ -351,25 +351,14 @@ def _lit_face_area(mask, w) -> tuple[float, int]:
     return float(areas[np.searchsorted(cumulative, 0.5 * cumulative[-1])]), int(areas.size)
 
 
-def _median(values: NDArray) -> float:
-    """``np.median`` of a 1-d array (partitioned in place, no copy: it is scratch)."""
-    n = values.size
-    k = n // 2
-    if n % 2:
-        values.partition(k)
-        return float(values[k])
-    values.partition([k - 1, k])
-    return float(np.mean(values[k - 1:k + 1]))
-
-
-def _window_tasks(window) -> list[tuple[NDArray, NDArray]]:
-    """The (mask, smoothed brightness) of colours A and B in one (labels, brightness) window,
-    for :func:`_lit_face_area`."""
+def _window_tasks(window) -> list[tuple[NDArray, int, NDArray]]:
+    """The (labels, colour, smoothed brightness) of colours A and B in one (labels,
+    brightness) window, for :func:`_lit_face_area`."""
     import cv2
 
     lab, w = window
     w = cv2.GaussianBlur(w, (0, 0), 1.0)
-    return [(lab == k, w) for k in (1, 2)]
+    return [(lab, k, w) for k in (1, 2)]
 
 
 def _size_windows(tube: TubeGeometry) -> list[tuple[int, int]]:
@@ -408,7 +397,7 @@ def _size_check(model: ColourModel, prepared: list[_Prepared]
         # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
         # two threads, in window order
         tasks = [task for win in wins for task in _window_tasks(win)]
-        areas = _POOL.map(lambda task: _lit_face_area(*task), tasks)
+        areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
         for k, (area, count) in zip((1, 2) * len(wins), areas):
             if count >= 5:
                 faces[k].append((area, count))
@@ -456,9 +445,6 @@ def count_pitch(radius_px: float) -> int:
         return 1
     return int(min(max(radius_px // PITCH_PER_RADIUS, 1), MAX_PITCH))
 
-
-# the size check's face statistics: two threads, kept for the process (no start-up per image)
-_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rockrotate-size")
 
 
 _SWAP_LABELS = np.array([0, 2, 1], dtype=np.uint8)

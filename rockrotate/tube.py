@@ -146,7 +146,7 @@ def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
 
 
 # --------------------------------------------------------------------------- detection
-_COARSE_SIDE = 800      # strided copy's longer side [px]
+_COARSE_SIDE = 512      # strided copy's longer side [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
 _PROFILE_POSITIONS = 1024 # most positions along a side sampled for its profiles [px]

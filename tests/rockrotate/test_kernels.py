@@ -262,8 +262,34 @@ def test_label_areas_are_the_component_statistics_areas():
     n, comp, stats, _ = cv2.connectedComponentsWithStats(face, connectivity=4)
     areas = np.zeros(n, np.int64)
     assert label_areas(comp, areas) == 0
-    np.testing.assert_array_equal(areas, stats[:, cv2.CC_STAT_AREA])
+    assert areas[0] == 0   # the background is not counted
+    np.testing.assert_array_equal(areas[1:], stats[1:, cv2.CC_STAT_AREA])
     assert n > 100
+
+
+@pytest.mark.parametrize("shape, ties", [((2, 9), False), ((40, 33), False), ((41, 33), True),
+                                         ((400, 33), False), ((401, 33), True)])
+def test_lit_face_is_the_numpy_median_rule(shape, ties):
+    # exact np.median (odd and even counts, ties, out-of-range values, fewer than 20
+    # pixels: nothing written)
+    from rockrotate.kernels import lit_face
+
+    rng = np.random.default_rng(shape[0])
+    lab = rng.integers(0, 3, shape).astype(np.uint8)
+    w = rng.normal(size=shape).astype(np.float32)
+    if ties:   # ties, and values beyond the histogram's range (its end bins)
+        w = np.round(w, 1)
+        w[0, :5], w[1, :4] = -30.0, 12.0
+    for k in (1, 2):
+        for kernel in (lit_face, lit_face.py_func):
+            face = np.full(shape, 7, np.uint8)
+            mask = lab == k
+            assert kernel(lab, k, w, face) == mask.sum()
+            if mask.sum() >= 20:
+                want = mask & (w >= np.median(w[mask]))
+                np.testing.assert_array_equal(face, want.astype(np.uint8))
+            else:
+                assert np.all(face == 7)
 
 
 def test_segment_std_three_channel_walk_equals_the_per_channel_loop():

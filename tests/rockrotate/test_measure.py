@@ -203,11 +203,3 @@ def test_count_pitch_keeps_a_third_of_the_small_radius(radius, pitch):
 def test_bad_count_pitch_is_refused(painted, bad):
     with pytest.raises(ValueError, match="count_pitch_px"):
         measure_image(painted.image, grid=GRID, count_pitch_px=bad)
-
-
-@pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
-def test_size_check_median_is_numpy_median(n):
-    from rockrotate.measure import _median
-
-    values = np.random.default_rng(n).normal(size=n).astype(np.float32)
-    assert _median(values.copy()) == float(np.median(values))
