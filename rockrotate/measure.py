@@ -31,6 +31,7 @@ SAMPLE_PIXELS = 8_000   # tube pixels drawn to fit the colour model [-]
 CONTEXT_PX = 3           # default probe distance of the dark-bead highlight rule [px]
 _SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones
 PITCH_PER_RADIUS = 3.0   # the counting lattice's pitch is at most the small beads' radius / 3
+MIN_CELL_POINTS = 20_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
 
 
@@ -432,19 +433,23 @@ def _checked_pitch(pitch) -> int:
     return int(pitch)
 
 
-def count_pitch(radius_px: float) -> int:
-    """Pitch [px] of the counting lattice for small beads of radius ``radius_px`` [px].
+def count_pitch(radius_px: float, cell_px: float) -> int:
+    """Pitch [px] of the counting lattice for small beads of radius ``radius_px`` [px] and
+    cells of ``cell_px`` pixels.
 
-    A systematic point count estimates each cell's areas without bias; with the pitch at
-    most r / ``PITCH_PER_RADIUS`` a small bead's cross-section holds about pi 3^2 ~ 28 lattice
-    points or more, and the counting error of I_s stays below 1e-3 (painted beads, r = 7 px:
-    <= 2e-4 at pitch 2 and 3). At most ``MAX_PITCH``; 1 (every pixel) when the size is
-    unknown.
+    A systematic point count estimates each cell's areas without bias; its error falls as
+    the lattice gets finer against the beads and the cells. Two limits: the pitch is at most
+    r / ``PITCH_PER_RADIUS`` (a small bead's cross-section keeps pi 3^2 ~ 28 points or more),
+    and a cell keeps ``MIN_CELL_POINTS`` points or more (the I_s error from the count goes
+    as 1 / sqrt(points per cell): measured 2.8e-3 at 390 points - pitch 2 on a 700 x 180 px
+    tube in 4 x 20 cells - and <= 2e-4 at 28,000 - a camera frame -, so ~4e-4 at 20,000).
+    At most ``MAX_PITCH``; 1 (every pixel) when the bead size is unknown.
     """
-    if not radius_px > 0:   # also NaN
+    if not (radius_px > 0 and cell_px > 0):   # also NaN
         return 1
-    return int(min(max(radius_px // PITCH_PER_RADIUS, 1), MAX_PITCH))
-
+    by_size = radius_px // PITCH_PER_RADIUS
+    by_cells = math.floor(math.sqrt(cell_px / MIN_CELL_POINTS))
+    return int(min(max(min(by_size, by_cells), 1), MAX_PITCH))
 
 
 _SWAP_LABELS = np.array([0, 2, 1], dtype=np.uint8)
@@ -522,8 +527,9 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         Seed of the colour-model fit.
     count_pitch_px : int, optional
         Pitch of the counting lattice [px] (1: count every pixel); by default
-        :func:`count_pitch` of the small beads' radius from the bead-size check, and 1 when
-        that check does not run (a calibration or nominal colours given).
+        :func:`count_pitch` of the small beads' radius from the bead-size check and of the
+        cell size, and 1 when that check does not run (a calibration or nominal colours
+        given).
 
     Returns
     -------
@@ -554,7 +560,10 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
-    pitch = count_pitch(radius) if count_pitch_px is None else _checked_pitch(count_pitch_px)
+    if count_pitch_px is None:
+        pitch = count_pitch(radius, prep.tube.height_px * prep.tube.length_px / (rows * cols))
+    else:
+        pitch = _checked_pitch(count_pitch_px)
     # without a context rule no label depends on another, and the exchanged model's table is
     # this table with labels 1 and 2 exchanged: count with it and exchange the counts
     count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,

@@ -24,6 +24,10 @@ def add_parser(subparsers):
                         "images and saved there")
     parser.add_argument("--scale", type=float, default=1.0, metavar="S",
                         help="analyse at this fraction of full resolution (e.g. 0.5)")
+    parser.add_argument("--count-pitch", type=int, default=None, metavar="N",
+                        help="count every N-th pixel of every N-th tube row (1: every pixel; "
+                        "default: a third of the small beads' radius, at most 4, from the "
+                        "bead-size check; 1 with --calibration or --colors)")
     parser.add_argument("--json", action="store_true", help="print one JSON list")
     parser.add_argument("--overlay", metavar="DIR",
                         help="write a picture of the segmentation and grid per image to DIR")
@@ -48,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
         parse_colors(colors)        # fail early on a malformed value
     if not (0.0 < args.scale <= 1.0):
         raise RockrotateError(f"--scale must be in (0, 1], got {args.scale!r}")
+    if args.count_pitch is not None and args.count_pitch < 1:
+        raise RockrotateError(f"--count-pitch must be >= 1, got {args.count_pitch!r}")
     errors: dict[str, str] = {}
     model = None
     if args.calibration:
@@ -76,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
             try:
                 result = measure_image(image, grid=grid, roi=roi, colors=colors,
                                        calibration=model, scale=args.scale,
-                                       return_labels=bool(args.overlay))
+                                       return_labels=bool(args.overlay),
+                                       count_pitch_px=args.count_pitch)
                 if args.overlay:
                     _write_overlay(image, result, Path(args.overlay))
             except RockrotateError as error_:
@@ -86,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
             intensity_of_segregation=None if result is None else result.intensity_of_segregation,
             fraction_a=None if result is None else result.fraction_a,
             cells_used=None if result is None else result.cells_used,
+            count_pitch=None if result is None else result.count_pitch,
             error=error))
     if args.json:
         print(json.dumps(rows, indent=2, allow_nan=False))

@@ -7,7 +7,7 @@ from rockrotate.cli import main
 from rockrotate.io.write import write_image
 
 TUBE = dict(length_px=700, height_px=180)
-KEYS = {"path", "intensity_of_segregation", "fraction_a", "cells_used", "error"}
+KEYS = {"path", "intensity_of_segregation", "fraction_a", "cells_used", "count_pitch", "error"}
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +64,21 @@ def test_overlay_and_calibration_files(files, tmp_path, capsys):
     assert json.loads(capsys.readouterr().out) == first
 
 
+def test_count_pitch_option(files, capsys):
+    # this small tube's 4 x 20 cells are too small for a lattice (automatic pitch 1); pitch 2
+    # asked for moves I_s by the point-count error of ~400 points per cell (2.8e-3 measured)
+    good, _ = files
+    runs = {}
+    for option in ([], ["--count-pitch", "2"]):
+        assert main(["measure", str(good[0]), "--json", *option]) == 0
+        runs[len(option)] = json.loads(capsys.readouterr().out)[0]
+    assert runs[0]["count_pitch"] == 1 and runs[2]["count_pitch"] == 2
+    assert abs(runs[0]["intensity_of_segregation"] - runs[2]["intensity_of_segregation"]) <= 0.01
+
+
 @pytest.mark.parametrize("option", [["--grid", "4by20"], ["--roi", "1,2,3"],
-                                    ["--colors", "#zzzzzz,#000000"], ["--scale", "2"]])
+                                    ["--colors", "#zzzzzz,#000000"], ["--scale", "2"],
+                                    ["--count-pitch", "0"]])
 def test_bad_options_are_one_line_errors(files, capsys, option):
     good, _ = files
     assert main(["measure", str(good[0]), *option]) == 1

@@ -30,11 +30,15 @@ def test_clean_tube_within_the_issue_gate(painted, result):
     assert result.cells_used == truth.cells_used == 80
 
 
-def test_counts_are_the_counts_of_the_label_image_on_the_lattice(result):
+@pytest.mark.parametrize("asked", [None, 3])
+def test_counts_are_the_counts_of_the_label_image_on_the_lattice(painted, result, asked):
     # one pass fills both: cell_counts of the returned labels on the counting lattice, times
-    # pitch^2, are the reported counts
+    # pitch^2, are the reported counts (the automatic pitch here: 1)
+    if asked is not None:
+        result = measure_image(painted.image, grid=GRID, return_labels=True,
+                               count_pitch_px=asked)
     pitch = result.count_pitch
-    assert pitch == 2   # the painter's small beads: 7 px radius
+    assert pitch == (1 if asked is None else asked)
     lattice = np.zeros(result.labels.shape, bool)
     lattice[pitch // 2::pitch, pitch // 2::pitch] = True
     count_a, count_b = cell_counts(np.where(lattice, result.labels, 0), result.grid)
@@ -160,13 +164,13 @@ def test_counts_are_those_of_the_checked_model_on_the_lattice(paint, seed, patte
     assert (fitted.dark_floor is not None) == (swaps is None)
     if swaps is not None:
         assert swapped == swaps
-    pitch = count_pitch(radius)
+    pitch = count_pitch(radius, 100_000)
     assert pitch == 2   # the painter's small beads: 7 px radius
     want_a, want_b, want_labels = classify_tube_frame(prep.rgb, prep.tube, model,
                                                       prep.sample.coef, grid=GRID, labels=True,
                                                       pitch=pitch)
     for labels in (False, True):
-        got = measure_image(image, grid=GRID, return_labels=labels)
+        got = measure_image(image, grid=GRID, return_labels=labels, count_pitch_px=pitch)
         assert got.count_pitch == pitch
         np.testing.assert_array_equal(got.count_a, want_a * pitch ** 2)
         np.testing.assert_array_equal(got.count_b, want_b * pitch ** 2)
@@ -178,25 +182,30 @@ def test_counts_are_those_of_the_checked_model_on_the_lattice(paint, seed, patte
 
 
 def test_counting_lattice_changes_I_s_by_less_than_its_point_count_error(paint):
-    # a systematic point count at the automatic pitch against counting every pixel. A bead's
-    # lattice count errs by about sqrt(R) of its pi R^2 points (R = r / pitch = 3.5 here:
-    # ~5 %), independently between beads; this small tube holds ~500 beads of each colour,
-    # so the fraction of A moves by ~0.5 x 5 % / sqrt(500) ~ 1e-3 (1 sigma; 3 sigma 3e-3), a
-    # camera frame's ~60,000 beads ten times less; I_s, a sum over cells, moves less still
-    image = paint(seed=5, pattern="partial", **TUBE).image
-    auto = measure_image(image, grid=GRID)
-    every = measure_image(image, grid=GRID, count_pitch_px=1)
+    # a systematic point count at the automatic pitch against counting every pixel, on a
+    # tube whose 1 x 4 cells are large enough for pitch 2 (160,000 px, 40,000 points each).
+    # A bead's lattice count errs by about sqrt(R) of its pi R^2 points (R = r / pitch = 3.5:
+    # ~5 %), independently between beads; ~2,500 beads of each colour move the fraction of A
+    # by ~0.5 x 5 % / sqrt(2500) ~ 5e-4 (1 sigma; 3 sigma 1.5e-3); I_s by less
+    image = paint(seed=5, pattern="partial", length_px=1600, height_px=400).image
+    auto = measure_image(image, grid=(1, 4))
+    every = measure_image(image, grid=(1, 4), count_pitch_px=1)
     assert auto.count_pitch == 2 and every.count_pitch == 1
     assert abs(auto.intensity_of_segregation - every.intensity_of_segregation) <= 1e-3
-    assert abs(auto.fraction_a - every.fraction_a) <= 3e-3
+    assert abs(auto.fraction_a - every.fraction_a) <= 1.5e-3
+    # its default 4 x 20 cells (8,000 px) are too small for a lattice
+    assert measure_image(image, grid=GRID).count_pitch == 1
 
 
-@pytest.mark.parametrize("radius, pitch", [(float("nan"), 1), (0.0, 1), (2.9, 1), (3.5, 1),
-                                           (6.0, 2), (7.4, 2), (9.0, 3), (12.5, 4), (40.0, 4)])
-def test_count_pitch_keeps_a_third_of_the_small_radius(radius, pitch):
+@pytest.mark.parametrize("radius, cell_px, pitch", [
+    (float("nan"), 1e6, 1), (0.0, 1e6, 1), (7.0, 0.0, 1), (2.9, 1e6, 1), (3.5, 1e6, 1),
+    (6.0, 1e6, 2), (7.4, 1e6, 2), (9.0, 1e6, 3), (12.5, 1e6, 4), (40.0, 1e6, 4),
+    (40.0, 79_999, 1), (40.0, 80_000, 2), (40.0, 180_000, 3), (7.0, 113_000, 2)])
+def test_count_pitch_keeps_a_third_of_the_radius_and_enough_points_per_cell(radius, cell_px,
+                                                                            pitch):
     from rockrotate.measure import count_pitch
 
-    assert count_pitch(radius) == pitch
+    assert count_pitch(radius, cell_px) == pitch
 
 
 @pytest.mark.parametrize("bad", [0, -2, 1.5, "2", True])
