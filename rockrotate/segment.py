@@ -13,20 +13,25 @@ Model
 A Gaussian mixture of ``K`` components in ``(u1, u2, w - f(p, q))``, where ``f`` is a smooth
 illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q`` across, both
 in [-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
-correction, Huber-robust). The heaviest component and the heaviest one unlike it (another hue,
-or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the bead colours;
-when that second one is only the first's shadow (same hue, a shadow's gap darker, far lighter)
-the beads have one colour. Other components join a core when they are its own shading or
-highlight; the rest are "neither" (the shadowed layer of beads behind, voids).
+correction, Huber-robust). A component of a flat surface (no brightness spread beyond its
+noise: a void, the backdrop) is never a bead colour, since a sphere's shading spreads a bead
+colour's pixels in ``w``. Of the colour clusters nearly as heavy as the heaviest, the lit one
+(bead faces are lit; voids and the layer behind are dark and can outweigh a bead colour) and
+the lit one of those nearly as heavy as it and unlike it (another hue, or the same hue but
+``SHADOW_GAP[0]`` brighter or darker) are the cores of the bead colours; when that second one
+is only the first's shadow (same hue, a shadow's gap darker, far lighter) the beads have one
+colour. Other components join a core when they are its own shading or highlight; the rest
+are "neither" (the shadowed layer of beads behind, voids).
 
 With two distinct hues each pixel takes the hue of the nearer core (pooled chromaticity
 metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
 brighter than both cores, go to the more probable colour), and is "neither" below that hue's
 shade floor, found by minimum-error thresholding of the hue's brightness histogram (Kittler &
 Illingworth). With hues too alike (black and white, say) each pixel takes the class of largest
-posterior mass. Clipped pixels are neither. Without given colours A is the colour whose lit
-bead faces are smaller; with ``colors`` the colours are matched to the nominal ones after
-fitting one gain per channel (which absorbs a white-balance cast).
+posterior mass. Clipped pixels are neither, and so are pixels that a flat surface's component
+explains better than the bead colour they would take. Without given colours A is the colour
+whose lit bead faces are smaller; with ``colors`` the colours are matched to the nominal ones
+after fitting one gain per channel (which absorbs a white-balance cast).
 
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
@@ -64,6 +69,9 @@ SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated c
 FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core [-]: a lit
                            # bead's rim, lit by the ambient share (>= ~0.2) alone
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
+FLAT_SHADE = 0.1           # least brightness spread beyond noise of a shaded bead colour [-]
+TIGHT_FACTOR = 2.0         # a bead colour is at most this much broader in chromaticity than the
+                           # tightest shaded component (dark voids and blends are broader) [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
 W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
@@ -310,8 +318,42 @@ def _lookup_table_cached(model):
               arr["classes"], axes, N_U, N_W, floor, *hue,
               np.array(model.dark_floor if model.dark_floor is not None else (0.0, 0.0, 0.0),
                        dtype=np.float64), lut)
+    _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
+                           _flat(arr["covs"]) & (arr["classes"] == 0))
     lut.setflags(write=False)
     return lut, axes
+
+
+def _flat_surfaces_neither(lut, axes, means, prec, log_norms, classes, surfaces) -> None:
+    """Bins that a flat surface's component (a void, :func:`_flat`) explains better than the
+    bead colour they were given: neither (in place).
+
+    Only the bins within 4 standard deviations of each such component are looked at; there
+    its weighted density is compared with the summed density of the components of the bin's
+    label.
+    """
+    u_lo, u_scale, w_lo, w_scale = axes
+    lo = np.array([u_lo, u_lo, w_lo])
+    scale = np.array([u_scale, u_scale, w_scale])
+    size = np.array(lut.shape)
+    for k in np.flatnonzero(surfaces):
+        half = 4.0 * np.sqrt(np.diag(np.linalg.inv(prec[k])))
+        first = np.clip(np.floor((means[k] - half - lo) * scale).astype(int), 0, size - 1)
+        last = np.clip(np.floor((means[k] + half - lo) * scale).astype(int), 0, size - 1)
+        idx = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(first, last)], indexing="ij")
+        centre = np.stack([lo[d] + (idx[d] + 0.5) / scale[d] for d in range(3)], axis=-1)
+        diff = centre[..., None, :] - means                      # (..., K, 3)
+        log_d = log_norms - 0.5 * np.einsum("...ki,kij,...kj->...k", diff, prec, diff)
+        box = tuple(idx)
+        label = lut[box]
+        bead = np.full(label.shape, -np.inf)
+        for c in (1, 2):
+            members = classes == c
+            if members.any():
+                with np.errstate(divide="ignore"):
+                    mass = np.log(np.exp(log_d[..., members]).sum(axis=-1))
+                bead = np.where(label == c, mass, bead)
+        lut[box] = np.where((label > 0) & (log_d[..., k] > bead), 0, label)
 
 
 def _core_rule(model: ColourModel):
@@ -570,6 +612,20 @@ def _quad_form_2(d, m) -> NDArray:
     return m[0, 0] * d[:, 0] ** 2 + 2.0 * m[0, 1] * d[:, 0] * d[:, 1] + m[1, 1] * d[:, 1] ** 2
 
 
+def _flat(covs) -> NDArray[np.bool_]:
+    """Components of a flat surface (a void, the backdrop): no shading in their brightness.
+
+    Independent noise in the three log channels gives ``var(w) = tr(cov_u) / 6`` whatever
+    the channels' levels; a shaded sphere's pixels spread in ``w`` well beyond that (its
+    rim is darker than its lit face at the same chromaticity), so a component whose excess
+    brightness spread stays below ``FLAT_SHADE`` shows one flat colour, never a bead's. The
+    test is decisive only where noise is small against shading: a component spread over
+    more than ``2 FLAT_SHADE`` in ``w`` (noise, JPEG artefacts, blends) is never called flat.
+    """
+    excess = covs[:, 2, 2] - (covs[:, 0, 0] + covs[:, 1, 1]) / 6.0
+    return (excess < FLAT_SHADE ** 2) & (covs[:, 2, 2] < (2.0 * FLAT_SHADE) ** 2)
+
+
 def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     """Components chained by "same hue, brightness within SHADE_RANGE": one bead colour's
     lit face and rim may be split over several components.
@@ -601,10 +657,13 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
 
 
 def _label_components(means, covs, weights, colors, x=None):
-    """Classes of the components: the heaviest component and the heaviest one unlike it
-    (another hue, or the same hue at least ``SHADOW_GAP[0]`` brighter or darker) are the
-    cores of the two bead colours, unless the second is the first's own shadow (same hue,
-    darker by a shadow's gap, much lighter in weight): then the beads have one colour.
+    """Classes of the components: of the colour clusters (:func:`_colour_clusters`, flat
+    surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest, the brightest
+    one's heaviest component, and the brightest of those unlike it (another hue, or the same
+    hue at least ``SHADOW_GAP[0]`` brighter or darker) within ``RIVAL_SHARE`` of it and of the
+    heaviest of them, are the cores of the two bead colours, unless the second is the first's
+    own shadow (same hue, darker by a shadow's gap, much lighter in weight): then the beads
+    have one colour.
 
     Every other component joins a core only when it is that colour's own shading or
     highlight: its chromaticity is the core's (and nearer to it than to the other core) and
@@ -616,16 +675,26 @@ def _label_components(means, covs, weights, colors, x=None):
     # edges, glare or shadow and never a core
     a, b, c = covs[:, 0, 0], covs[:, 0, 1], covs[:, 1, 1]   # largest eigenvalue of each 2x2
     spread = np.sqrt(0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b))
+    # a flat surface's component (a void, the backdrop) is never a bead colour
+    flat = _flat(covs)
+    if flat.all():
+        flat[:] = False
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
-    tight = spread <= max(0.3, 3.0 * spread.min())
+    tight = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
     for fallback in (False, True):
         clusters = _colour_clusters(means, covs, np.flatnonzero(tight))
         if fallback:   # broad components as they are: chained, they would join every hue
-            clusters += [[int(k)] for k in np.flatnonzero(~tight)]
+            clusters += [[int(k)] for k in np.flatnonzero(~tight & ~flat)]
         mass = [float(weights[c].sum()) for c in clusters]
         order = [clusters[i] for i in np.argsort(mass)[::-1]]
+        # of the clusters nearly as heavy as the heaviest, the lit one (bead faces are lit;
+        # a void or the layer behind, dark, can outweigh a bead colour)
+        top_mass = float(weights[order[0]].sum())
+        heavy = [cl for cl in order if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
+        first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
+        order = [first] + [cl for cl in order if cl is not first]
         k1 = max(order[0], key=lambda k: weights[k])
         mass_1 = float(weights[order[0]].sum())
         k2 = None
@@ -650,15 +719,16 @@ def _label_components(means, covs, weights, colors, x=None):
             # brightness step, which shading and voids make too), the brightest of those: bead
             # faces are lit, voids show the shadowed inside of the packing (a dark, noisy void
             # cluster can outweigh a bead colour). Rivals of the first colour's hue only
-            # (black and white beads): the heaviest.
-            top = max(m for _, m, _ in candidates)
+            # (black and white beads): the heaviest. Nearly as heavy means against the first
+            # colour too: a heavier void does not push a bead colour out of the rivals.
+            top = min(max(m for _, m, _ in candidates), mass_1)
             rivals = [c for c in candidates if c[1] >= RIVAL_SHARE * top]
             other_hue = [k for k, _, same in rivals if not same]
             k2 = (max(other_hue, key=lambda k: means[k][2]) if other_hue
                   else max(rivals, key=lambda c: c[1])[0])
             break
     if k2 is None:
-        return _single_colour(means, covs, weights, [k1], colors)
+        return _single_colour(means, covs, weights, [k1], colors, flat)
     cores = [[k1], [k2]]
     core_stats = [(means[k1], covs[k1]), (means[k2], covs[k2])]
     (m1, c1), (m2, c2) = core_stats
@@ -669,7 +739,7 @@ def _label_components(means, covs, weights, colors, x=None):
     classes[cores[1]] = 2
     brightest = max(m1[2], m2[2])
     for k in range(means.shape[0]):
-        if k in cores[0] or k in cores[1]:
+        if k in cores[0] or k in cores[1] or flat[k]:
             continue
         d = [_chroma_distance(means[k], covs[k], m, c) for m, c in core_stats]
         if distinct:
@@ -748,7 +818,7 @@ def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
     return float(edges[1:-1][int(np.argmin(j))])
 
 
-def _single_colour(means, covs, weights, core, colors):
+def _single_colour(means, covs, weights, core, colors, flat):
     """Classes when the beads have one colour only (the second cloud is its own shadow).
 
     The colour is A unless nominal colours are given and it is nearer B's.
@@ -766,7 +836,7 @@ def _single_colour(means, covs, weights, core, colors):
     classes = np.zeros(means.shape[0], dtype=np.int64)
     for k in range(means.shape[0]):
         same_hue = _chroma_distance(means[k], covs[k], m, c) <= CHROMA_DISTINCT
-        if k in core or (same_hue and means[k][2] >= m[2] - SHADE_RANGE):
+        if k in core or (same_hue and not flat[k] and means[k][2] >= m[2] - SHADE_RANGE):
             classes[k] = label
     hexes = [_hex(lit), "#000000"] if label == 1 else ["#000000", _hex(lit)]
     return classes, hexes[0], hexes[1], None, None, None

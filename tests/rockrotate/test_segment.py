@@ -178,3 +178,82 @@ def test_a_dark_noisy_void_cluster_does_not_take_a_bead_colours_place(rng):
     classes = _label_components(means, covs, weights, None, x)[0]
     assert classes[1] != 0 and classes[4] != 0 and classes[1] != classes[4]
     assert classes[0] == classes[2] == classes[3] == 0
+
+
+def _draw(rng, means, covs, weights, n=4000):
+    """``n`` samples of a diagonal mixture (the brightness data of the shade floors)."""
+    pick = rng.choice(len(weights), size=n, p=weights)
+    sd = np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
+    return means[pick] + rng.standard_normal((n, 3)) * sd[pick]
+
+
+def test_a_flat_void_is_neither_whatever_its_brightness(rng):
+    # The mixture of a twin-rendered photograph with a light-grey void (90, 90, 90) behind
+    # red and blue beads: red (4), blue (1, its highlights 3), the shadowed layer behind (0,
+    # 2) and the void (5), 0.227 of the pixels and brighter than blue's core. The void is one
+    # flat colour: its brightness spread is no wider than its chromaticity's (noise, here the
+    # covariance floor), where a sphere's shading spreads a bead colour's pixels in w. Taken
+    # for a bead colour (brighter than blue, nearly as heavy), it was colour B and blue
+    # "neither" (I_s off by 0.14).
+    from rockrotate.segment import _flat, _label_components
+
+    floor = 0.045
+    means, covs, weights = _mixture([
+        (0.145, (0.858, 0.615, -5.571), (0.085, 0.070, 0.205)),
+        (0.204, (-0.957, -1.992, -2.660), (0.071, 0.083, 0.357)),
+        (0.099, (-0.337, -0.849, -5.481), (0.055, 0.086, 0.209)),
+        (0.033, (-0.874, -1.862, -1.880), (0.120, 0.173, 0.309)),
+        (0.292, (1.997, 1.501, -2.829), (0.092, 0.085, 0.401)),
+        (0.227, (0.0, 0.0, -2.271), (floor, floor, floor))])
+    assert list(np.flatnonzero(_flat(covs))) == [5]
+    classes = _label_components(means, covs, weights, None, _draw(rng, means, covs, weights))[0]
+    assert {classes[1], classes[4]} == {1, 2} and classes[3] == classes[1]
+    assert classes[5] == 0 and classes[0] == classes[2] == 0
+
+
+def test_the_lit_colour_of_near_equal_heavy_clusters_is_a_bead_colour(rng):
+    # The mixture of a twin-rendered photograph under weak ambient light (0.15): red (4,
+    # 5), blue (1, 3), the layer behind (0) and a cloud of the voids and the beads' dark rims
+    # (2), the heaviest (0.335). As the heaviest it was colour A and blue went to it by hue
+    # (I_s off by 0.11); bead faces are lit, so of the clusters nearly as heavy as the
+    # heaviest the brightest is the first colour, and a heavier void does not push the
+    # second bead colour out of the rivals.
+    from rockrotate.segment import _label_components
+
+    means, covs, weights = _mixture([
+        (0.167, (0.838, 0.598, -5.680), (0.216, 0.161, 0.410)),
+        (0.184, (-0.881, -1.888, -3.049), (0.132, 0.184, 0.627)),
+        (0.335, (-0.053, -0.340, -4.714), (0.191, 0.330, 0.622)),
+        (0.044, (-0.895, -1.894, -1.981), (0.122, 0.175, 0.344)),
+        (0.043, (1.936, 1.450, -2.354), (0.130, 0.115, 0.282)),
+        (0.226, (1.937, 1.445, -3.267), (0.132, 0.121, 0.495))])
+    classes = _label_components(means, covs, weights, None, _draw(rng, means, covs, weights))[0]
+    assert {classes[1], classes[5]} == {1, 2}
+    assert classes[2] == 0 and classes[0] == 0
+
+
+def test_lut_bins_of_a_flat_void_are_neither():
+    # a flat grey void between red and blue beads: the nearer-core hue rule alone gives its
+    # bins (chromaticity 0, above both shade floors) to a bead colour; the void's component
+    # explains them far better, so they are neither, while the beads' own bins keep their
+    # colours
+    from rockrotate.segment import U_HI, U_LO, W_HI, W_LO
+
+    s = 0.045
+    means = ((1.9, 1.4, -2.8), (-0.9, -1.9, -2.6), (0.0, 0.0, -2.3), (0.8, 0.6, -5.6))
+    sds = ((0.09, 0.09, 0.4), (0.08, 0.08, 0.36), (s, s, s), (0.2, 0.2, 0.4))
+    model = ColourModel(means=means, covariances=tuple(tuple(map(tuple, np.diag(np.square(d))))
+                                                      for d in sds),
+                        weights=(0.3, 0.25, 0.25, 0.2), classes=(1, 2, 0, 0),
+                        shade_floor=(-4.3, -4.1), cores=(0, 1))
+    lut, _ = lookup_table(model)
+
+    def label(u1, u2, w):
+        n_u, n_w = lut.shape[0], lut.shape[2]
+        i = int((u1 - U_LO) / (U_HI - U_LO) * n_u)
+        j = int((u2 - U_LO) / (U_HI - U_LO) * n_u)
+        return int(lut[i, j, int((w - W_LO) / (W_HI - W_LO) * n_w)])
+
+    assert label(0.01, 0.01, -2.3) == 0 and label(-0.01, -0.01, -2.25) == 0
+    assert label(1.9, 1.4, -2.8) == 1 and label(-0.9, -1.9, -2.6) == 2
+    assert label(1.9, 1.4, -3.5) == 1 and label(-0.9, -1.9, -1.9) == 2

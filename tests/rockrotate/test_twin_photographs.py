@@ -49,15 +49,11 @@ CAMERAS = {
 }
 #: measured 2026-12-13 (max |dI_s| over the four patterns, and where)
 KNOWN_FAILURES = {
-    "jpeg_60": "0.076 (bottom)",
-    "specular_strong": "0.074 (left)",
-    "low_ambient": "0.108 (bottom): rims darker than the shade floor's 1.5 allow",
-    "black_white": "0.230 (bottom): voids and the behind layer read as black beads",
-    "white_black": "0.200 (bottom), as black_white",
-    "cream_black": "0.132 (bottom), as black_white",
-    "green_orange": "0.096 (bottom)",
-    "grey_void": "0.144 (bottom): a light-grey void",
-    "combined": "0.097 (bottom)",
+    "black_white": "0.204 (bottom): the tube edge is lost against the dark backdrop (rows "
+                   "found 144-296 of 300); with the true tube 0.256, black beads and void alike",
+    "white_black": "0.148 (bottom), as black_white",
+    "cream_black": "0.194 (left), as black_white",
+    "green_orange": "0.072 (left)",
 }
 
 
