@@ -149,7 +149,7 @@ def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
 _COARSE_SIDE = 512      # strided copy's longer side [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
-_PROFILE_POSITIONS = 1024 # most positions along a side sampled for its profiles [px]
+_PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles [px]
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
 _COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
 _FINE_MARGIN = 4.0        # all lines within this of the first pass's edges are sampled [px]
