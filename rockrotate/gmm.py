@@ -1,5 +1,6 @@
 """Numba kernels of the colour-model fit (:mod:`rockrotate.segment`): a weighted Gaussian
-mixture by EM, its k-means++ start, binning of the sample, and the illumination field.
+mixture by EM, its k-means++ start, binning of the sample, the illumination field, and the
+look-up table's "neither" rule (:func:`lut_neither`).
 
 Kernels take plain arrays, return status codes or counts, never raise, and keep ``.py_func``
 as the plain-Python version for tests. Every per-point loop goes through
@@ -14,7 +15,7 @@ from numba import njit
 
 from .kernels import JIT
 
-__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit"]
+__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -442,3 +443,162 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
         for a in range(m):
             coef[first_term + a] = sol[a]
     return 0
+
+
+
+@njit(**JIT)
+def _chroma_quad(precisions_u, means, k, x0, x1):
+    """``(u - mu_k)' P_k (u - mu_k)`` of chromaticity ``u = (x0, x1)`` under component k."""
+    d0 = x0 - means[k, 0]
+    d1 = x1 - means[k, 1]
+    pr = precisions_u[k]
+    return pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + 2.0 * pr[0, 1] * d0 * d1
+
+
+_BLEND_STEPS = 16   # proportions of a blend of the two bead colours tried [-]
+
+
+@njit(**JIT)
+def _blend_curve(blend_lin, n_steps, out):
+    """Chromaticities ``out`` (n_steps - 1, 2) of lit pixels blending the two linear colours
+    ``blend_lin`` (2, 3) in proportions 1/n_steps ... (n_steps - 1)/n_steps (the features'
+    offset, negligible against a lit colour, left out)."""
+    for t in range(1, n_steps):
+        f = t / n_steps
+        l0 = math.log(f * blend_lin[0, 0] + (1.0 - f) * blend_lin[1, 0])
+        l1 = math.log(f * blend_lin[0, 1] + (1.0 - f) * blend_lin[1, 1])
+        l2 = math.log(f * blend_lin[0, 2] + (1.0 - f) * blend_lin[1, 2])
+        out[t - 1, 0] = (l0 - l1) / math.sqrt(2.0)
+        out[t - 1, 1] = (l0 + l1 - 2.0 * l2) / math.sqrt(6.0)
+
+
+@njit(**JIT)
+def _on_blend(x0, x1, curve, precision, reach):
+    """True if chromaticity ``(x0, x1)`` lies within Mahalanobis ``reach`` (``precision``)
+    of a point of ``curve`` (M, 2)."""
+    for t in range(curve.shape[0]):
+        e0 = x0 - curve[t, 0]
+        e1 = x1 - curve[t, 1]
+        if (precision[0, 0] * e0 * e0 + precision[1, 1] * e1 * e1
+                + 2.0 * precision[0, 1] * e0 * e1 <= reach * reach):
+            return True
+    return False
+
+
+@njit(**JIT)
+def lut_neither(lut, means, precisions, log_norms, precisions_u, log_norms_u, classes,
+                lut_axes, w_log_density, blend_lin, blend_precision, core_w):
+    """Set to 0 (neither) the bead bins of a LUT that the neither components explain better.
+
+    A bin labelled colour L (1 or 2) becomes neither when the largest joint density of a
+    neither component (class 0, full 3-d Gaussian) at the bin centre exceeds its joint
+    density under L: the summed chromaticity marginal of L's components times a flat
+    brightness density over L's shading (``exp(w_log_density[L - 1])``). A bin whose
+    chromaticity is that of a blend of the two bead colours (within Mahalanobis 3 of a lit
+    blend, :func:`_on_blend`) stays: an edge pixel between an A and a B bead; so does one
+    brighter than a colour's core on the blend of that colour with white light (a specular
+    highlight or glare on the bead).
+
+    Parameters
+    ----------
+    lut : (nu, nu, nw) uint8
+        Labels per bin of ``(u1, u2, w)``, changed in place.
+    means : (K, 3), precisions : (K, 3, 3), log_norms : (K,) float64
+        Components and ``log weight - 0.5 log det(2 pi cov)``.
+    precisions_u : (K, 2, 2), log_norms_u : (K,) float64
+        The same for the chromaticity marginal.
+    classes : (K,) int64
+        Label 0/1/2 of each component, or -1 for one left out of the rule.
+    lut_axes : (4,) float64
+        ``u_lo, u_scale, w_lo, w_scale``; bin centres are ``lo + (k + .5) / scale``.
+    w_log_density : (2,) float64
+        Log brightness density of a bead pixel of A and of B [-].
+    blend_lin : (2, 3) float64
+        Linear RGB of the two bead colours' cores (> 0).
+    blend_precision : (2, 2) float64
+        Chromaticity precision of a blend (the cores' pooled one).
+    core_w : (2,) float64
+        Log brightness of the two cores: highlights are brighter.
+
+    Returns
+    -------
+    int
+        Bins set to neither.
+    """
+    nu = lut.shape[0]
+    nw = lut.shape[2]
+    k_count = means.shape[0]
+    u_lo, u_scale, w_lo, w_scale = lut_axes[0], lut_axes[1], lut_axes[2], lut_axes[3]
+    changed = 0
+    curve = np.empty((_BLEND_STEPS - 1, 2))
+    _blend_curve(blend_lin, _BLEND_STEPS, curve)
+    # the blends of each colour with white light (a highlight: the colour plus a grey)
+    pair = np.empty((2, 3))
+    lit = np.empty((2, _BLEND_STEPS - 1, 2))
+    for j in range(2):
+        top = max(blend_lin[j, 0], blend_lin[j, 1], blend_lin[j, 2])
+        for ch in range(3):
+            pair[0, ch] = blend_lin[j, ch]
+            pair[1, ch] = top
+        _blend_curve(pair, _BLEND_STEPS, lit[j])
+    bead = np.empty(3)
+    half = np.empty(3)
+    score = np.empty(k_count)
+    for a in range(nu):
+        x0 = u_lo + (a + 0.5) / u_scale
+        for b in range(nu):
+            x1 = u_lo + (b + 0.5) / u_scale
+            bead[1] = -1e300
+            bead[2] = -1e300
+            for k in range(k_count):
+                score[k] = log_norms_u[k] - 0.5 * _chroma_quad(precisions_u, means, k, x0, x1)
+                if classes[k] > 0:
+                    bead[classes[k]] = max(bead[classes[k]], score[k])
+            for label in (1, 2):
+                if bead[label] > -1e299:
+                    acc = 0.0
+                    for k in range(k_count):
+                        if classes[k] == label:
+                            acc += math.exp(score[k] - bead[label])
+                    bead[label] += math.log(acc) + w_log_density[label - 1]
+            low = min(bead[1], bead[2])
+            blend = -1   # unknown yet: only looked at where a neither component could win
+            highlight = math.inf
+            for k in range(k_count):
+                if classes[k] != 0:
+                    continue
+                # at this chromaticity the component's log density is
+                # peak - 0.5 P_ww (w - w_star)^2: it exceeds colour L's within half[L] of
+                # w_star
+                pr = precisions[k]
+                d0 = x0 - means[k, 0]
+                d1 = x1 - means[k, 1]
+                w_star = means[k, 2] - (pr[2, 0] * d0 + pr[2, 1] * d1) / pr[2, 2]
+                d2 = w_star - means[k, 2]
+                m = (pr[0, 0] * d0 * d0 + pr[1, 1] * d1 * d1 + pr[2, 2] * d2 * d2
+                     + 2.0 * (pr[0, 1] * d0 * d1 + pr[0, 2] * d0 * d2 + pr[1, 2] * d1 * d2))
+                peak = log_norms[k] - 0.5 * m
+                if peak <= low:
+                    continue
+                if blend < 0:
+                    blend = 1 if _on_blend(x0, x1, curve, blend_precision, 3.0) else 0
+                    highlight = math.inf
+                    for j in range(2):
+                        if _on_blend(x0, x1, lit[j], blend_precision, 3.0):
+                            highlight = min(highlight, core_w[j])
+                if blend == 1:
+                    break
+                half[0] = -1.0
+                for label in (1, 2):
+                    gap = peak - bead[label]
+                    half[label] = math.sqrt(2.0 * gap / pr[2, 2]) if gap > 0.0 else -1.0
+                reach = max(half[1], half[2])
+                c_lo = max(int(math.floor((w_star - reach - w_lo) * w_scale)), 0)
+                c_hi = min(int(math.floor((min(w_star + reach, highlight) - w_lo) * w_scale)),
+                           nw - 1)
+                for c in range(c_lo, c_hi + 1):
+                    label = lut[a, b, c]
+                    if label != 0 and abs(w_lo + (c + 0.5) / w_scale - w_star) < half[label]:
+                        lut[a, b, c] = 0
+                        changed += 1
+    return changed

@@ -27,11 +27,16 @@ With two distinct hues each pixel takes the hue of the nearer core (pooled chrom
 metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
 brighter than both cores, go to the more probable colour), and is "neither" below that hue's
 shade floor, found by minimum-error thresholding of the hue's brightness histogram (Kittler &
-Illingworth). With hues too alike (black and white, say) each pixel takes the class of largest
-posterior mass. Clipped pixels are neither, and so are pixels that a flat surface's component
-explains better than the bead colour they would take. Without given colours A is the colour
-whose lit bead faces are smaller; with ``colors`` the colours are matched to the nominal ones
-after fitting one gain per channel (which absorbs a white-balance cast).
+Illingworth), or when a "neither" component of another hue (a void, the layer behind of the
+other colour) explains it better than its hue's bead colour does (that colour's chromaticity
+density times a flat density over its shading), unless it is a blend of the two bead colours
+(an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
+white light (a highlight). With hues too alike (black and white, say) each pixel takes the
+class of largest posterior mass. Clipped pixels are neither, and so are pixels that a flat
+surface's component explains better than the bead colour they would take. Without given
+colours A is the colour whose lit bead faces are smaller; with ``colors`` the colours are
+matched to the nominal ones after fitting one gain per channel (which absorbs a white-balance
+cast).
 
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
@@ -70,6 +75,7 @@ FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core 
                            # bead's rim, lit by the ambient share (>= ~0.2) alone
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 FLAT_SHADE = 0.1           # least brightness spread beyond noise of a shaded bead colour [-]
+BLEND_SLACK = 0.1          # chromaticity slack of a blend of two colours about the ideal one [-]
 TIGHT_FACTOR = 2.0         # a bead colour is at most this much broader in chromaticity than the
                            # tightest shaded component (dark voids and blends are broader) [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
@@ -318,6 +324,31 @@ def _lookup_table_cached(model):
               arr["classes"], axes, N_U, N_W, floor, *hue,
               np.array(model.dark_floor if model.dark_floor is not None else (0.0, 0.0, 0.0),
                        dtype=np.float64), lut)
+    if model.shade_floor is not None and model.cores is not None:
+        from .gmm import lut_neither
+
+        # bins a neither component (void, the layer behind) explains better than the hue's
+        # bead colour: a bead pixel's brightness spreads evenly over its colour's shading
+        top = np.array([arr["means"][k, 2] for k in model.cores]) + 0.5 * SHADE_RANGE
+        span = np.maximum(top - np.asarray(model.shade_floor), SHADE_RANGE)
+        lin = np.stack([_linear_of(arr["means"][k]) for k in model.cores])
+        # a real blend strays from the ideal linear mixture (optics, gamma, JPEG): its
+        # chromaticity is as certain as the cores' and BLEND_SLACK
+        ka, kb = model.cores
+        blend_precision = np.linalg.inv(0.5 * (arr["covs"][ka, :2, :2] + arr["covs"][kb, :2, :2])
+                                        + BLEND_SLACK ** 2 * np.eye(2))
+        # a neither component of a bead colour's hue is that colour's shadow or its layer
+        # behind: the shade floor splits it from the colour, not this rule
+        roles = arr["classes"].copy()
+        for k in np.flatnonzero(roles == 0):
+            if any(_chroma_distance(arr["means"][k], arr["covs"][k], arr["means"][j],
+                                    arr["covs"][j]) < CHROMA_DISTINCT for j in model.cores):
+                roles[k] = -1
+        lut_neither(lut, arr["means"], np.ascontiguousarray(prec), log_norms,
+                    np.ascontiguousarray(np.linalg.inv(cov_u)),
+                    np.log(arr["weights"]) - 0.5 * logdet_u, roles, axes,
+                    -np.log(span), np.maximum(lin, 1e-6), blend_precision,
+                    np.array([arr["means"][k, 2] for k in model.cores]))
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
     lut.setflags(write=False)
@@ -550,16 +581,22 @@ def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
 
 
 # --------------------------------------------------------------------------- labelling
+def _linear_of(mean) -> NDArray:
+    """Linear RGB (3,) of a feature vector ``(u1, u2, w)`` (the inverse of the log features;
+    may hold values <= 0 where the colour is darker than ``EPS``)."""
+    u1, u2, lw = mean
+    l_r = lw + u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_g = lw - u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_b = lw - 2 * u2 / math.sqrt(6)
+    return np.exp([l_r, l_g, l_b]) - EPS
+
+
 def _lit_colour(means, weights, members) -> NDArray:
     """Typical sRGB colour (3,) in [0, 1] of a group: its brightest-heavy component mean."""
     m = means[members]
     w = weights[members]
     j = members[int(np.argmax(w * np.exp(m[:, 2])))]
-    u1, u2, lw = means[j]
-    l_r = lw + u1 / math.sqrt(2) + u2 / math.sqrt(6)
-    l_g = lw - u1 / math.sqrt(2) + u2 / math.sqrt(6)
-    l_b = lw - 2 * u2 / math.sqrt(6)
-    lin = np.clip(np.exp([l_r, l_g, l_b]) - EPS, 0, 1)
+    lin = np.clip(_linear_of(means[j]), 0, 1)
     return np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055)
 
 
@@ -638,9 +675,11 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     members = list(range(k)) if members is None else [int(m) for m in members]
     dist = {(i, j): _chroma_distance(means[i], covs[i], means[j], covs[j])
             for i in members for j in members if j > i}
+    sd_w = np.sqrt(covs[:, 2, 2])
     group = {i: {i} for i in members}
     for (i, j), d in sorted(dist.items(), key=lambda item: item[1]):
-        if d >= CHROMA_DISTINCT or abs(means[i][2] - means[j][2]) >= SHADE_RANGE:
+        reach = max(SHADE_RANGE, 2.0 * min(sd_w[i], sd_w[j]))
+        if d >= CHROMA_DISTINCT or abs(means[i][2] - means[j][2]) >= reach:
             continue
         gi, gj = group[i], group[j]
         if gi is gj or any(dist[min(a, b), max(a, b)] >= CHROMA_DISTINCT

@@ -124,3 +124,62 @@ def test_field_fit_recovers_a_known_illumination_field(rng):
     flat[:, 1:] = flat[:1, 1:]
     assert gmm.field_fit(feat, flat, means, covs, weights, np.zeros(len(terms)), 0, 1, 1,
                          1.5) == -1
+
+
+def _neither_case():
+    """A LUT slab of bead labels and a model: red A (0), blue B (1), a broad dark void (2),
+    a component left out of the rule (3, class -1) and glare (4, bright, pale red)."""
+    means = np.array([[1.9, 1.4, -2.8], [-0.9, -1.9, -2.6], [0.0, 0.0, -4.3], [1.8, 1.3, -5.5],
+                      [1.0, 0.7, -1.6]])
+    sd = np.array([[0.09, 0.09, 0.4], [0.08, 0.08, 0.36], [0.4, 0.4, 0.3], [0.2, 0.2, 0.4],
+                   [0.5, 0.5, 0.4]])
+    covs = np.array([np.diag(s ** 2) for s in sd])
+    weights = np.array([0.3, 0.25, 0.3, 0.1, 0.05])
+    logdet = np.linalg.slogdet(2 * math.pi * covs)[1]
+    logdet_u = np.linalg.slogdet(2 * math.pi * covs[:, :2, :2])[1]
+    args = (means, np.linalg.inv(covs), np.log(weights) - 0.5 * logdet,
+            np.linalg.inv(covs[:, :2, :2]).copy(), np.log(weights) - 0.5 * logdet_u,
+            np.array([1, 2, 0, -1, 0]))
+    # bins of 0.25 in u over [-2.5, 2.5), 0.25 in w over [-6, -1)
+    axes = np.array([-2.5, 4.0, -6.0, 4.0])
+    # every bin a bead colour: the nearer one in chromaticity (as the two-hue rule)
+    centre = -2.5 + (np.arange(20) + 0.5) / 4.0
+    uu = np.stack(np.meshgrid(centre, centre, indexing="ij"), axis=-1)
+    near_a = (np.square(uu - means[0, :2]).sum(-1) <= np.square(uu - means[1, :2]).sum(-1))
+    lut = np.repeat(np.where(near_a, 1, 2)[:, :, None], 20, axis=2).astype(np.uint8)
+    lin = np.exp([[-0.5, -3.5, -3.9], [-3.9, -2.5, -0.7]])     # lit red and blue
+    pooled = np.linalg.inv(0.5 * (covs[0, :2, :2] + covs[1, :2, :2]))
+    return lut, args, axes, lin, pooled, means[:2, 2].copy()
+
+
+def test_lut_neither_equals_its_python_version_and_spares_the_beads():
+    lut, args, axes, lin, pooled, core_w = _neither_case()
+    w_log = np.log([1 / 1.8, 1 / 1.8])
+    fast, slow = lut.copy(), lut.copy()
+    n_fast = gmm.lut_neither(fast, *args, axes, w_log, lin, pooled, core_w)
+    n_slow = gmm.lut_neither.py_func(slow, *args, axes, w_log, lin, pooled, core_w)
+    np.testing.assert_array_equal(fast, slow)
+    assert n_fast == n_slow == np.count_nonzero(fast != lut) > 0
+    assert np.all(fast[fast != lut] == 0)
+
+    def at(u1, u2, w):
+        return fast[int((u1 + 2.5) * 4), int((u2 + 2.5) * 4), int((w + 6.0) * 4)]
+
+    # the void's own bins are neither; the beads' lit faces and rims keep their colours,
+    # and so does the left-out component's bin (the floor's business, not this rule's)
+    assert at(0.05, 0.05, -4.3) == 0 and at(-0.2, 0.2, -4.0) == 0
+    assert at(1.9, 1.4, -2.8) == 1 and at(1.9, 1.4, -3.9) == 1
+    assert at(-0.9, -1.9, -2.6) == 2 and at(-0.9, -1.9, -3.6) == 2
+    assert at(1.8, 1.3, -5.5) == lut[int(4.3 * 4), int(3.8 * 4), int(0.5 * 4)]
+    # an edge pixel half red, half blue: far from both colours and explained better by the
+    # void, yet a blend of the two beads, so a bead colour; its mirror image about the
+    # void's chromaticity is no blend and is neither
+    blend = np.log(0.5 * (lin[0] + lin[1]))
+    u = ((blend[0] - blend[1]) / math.sqrt(2), (blend[0] + blend[1] - 2 * blend[2]) / math.sqrt(6))
+    assert at(u[0], u[1], -4.3) != 0 and at(-u[0], -u[1], -4.3) == 0
+    # red with as much white light (a highlight), brighter than red's core: red, though the
+    # glare explains it better; no highlight below the core, nor off that blend
+    pale = np.log(0.5 * (lin[0] + lin[0].max()))
+    u = ((pale[0] - pale[1]) / math.sqrt(2), (pale[0] + pale[1] - 2 * pale[2]) / math.sqrt(6))
+    assert at(u[0], u[1], -1.6) == 1
+    assert at(u[0], u[1], -3.0) == 0 and at(0.2, 1.2, -1.6) == 0

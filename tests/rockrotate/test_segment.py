@@ -257,3 +257,40 @@ def test_lut_bins_of_a_flat_void_are_neither():
     assert label(0.01, 0.01, -2.3) == 0 and label(-0.01, -0.01, -2.25) == 0
     assert label(1.9, 1.4, -2.8) == 1 and label(-0.9, -1.9, -2.6) == 2
     assert label(1.9, 1.4, -3.5) == 1 and label(-0.9, -1.9, -1.9) == 2
+
+
+def test_a_void_inside_a_broad_neither_cloud_is_neither_in_the_lut(rng):
+    # The mixture of a twin-rendered photograph of green and orange beads with a grey void
+    # (30, 28, 32): green (1, 3), orange (4, 5), the layer behind (0) and a broad cloud of
+    # the voids and the green beads behind (2), which holds the void. By hue alone the void
+    # is green's (nearer) and lies above green's shade floor: a third of the tube read as
+    # green (I_s off by 0.07). The cloud explains those pixels far better than green does,
+    # so they are neither; the beads' lit faces and rims, and the edge pixels blending a
+    # green and an orange bead, keep a bead colour.
+    from rockrotate.segment import _label_components, _linear_of
+
+    means, covs, weights = _mixture([
+        (0.117, (0.503, 1.013, -5.414), (0.071, 0.102, 0.220)),
+        (0.224, (-1.681, 0.551, -2.977), (0.084, 0.047, 0.358)),
+        (0.344, (-0.183, 0.001, -4.758), (0.352, 0.176, 0.655)),
+        (0.042, (-1.506, 0.505, -2.043), (0.196, 0.066, 0.398)),
+        (0.039, (0.983, 2.555, -1.937), (0.052, 0.139, 0.163)),
+        (0.234, (0.990, 2.564, -2.510), (0.050, 0.133, 0.357))])
+    classes, hex_a, hex_b, floors, cores, dark = _label_components(
+        means, covs, weights, None, _draw(rng, means, covs, weights))
+    assert cores is not None and {classes[1], classes[5]} == {1, 2} and classes[2] == 0
+    model = ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
+                                    colour_b=hex_b, shade_floor=floors, cores=cores)
+    lut, (u_lo, u_scale, w_lo, w_scale) = lookup_table(model)
+
+    def label(u1, u2, w):
+        return int(lut[int((u1 - u_lo) * u_scale), int((u2 - u_lo) * u_scale),
+                       int((w - w_lo) * w_scale)])
+
+    green, orange = classes[1], classes[5]
+    assert label(0.073, -0.123, -4.27) == 0                       # the void
+    assert label(-1.68, 0.55, -2.98) == green and label(-1.68, 0.55, -3.6) == green
+    assert label(0.99, 2.56, -2.5) == orange and label(0.99, 2.56, -3.2) == orange
+    blend = np.log(0.5 * (_linear_of(means[1]) + _linear_of(means[5])))
+    u = ((blend[0] - blend[1]) / math.sqrt(2), (blend[0] + blend[1] - 2 * blend[2]) / math.sqrt(6))
+    assert label(u[0], u[1], float(blend.mean())) in (1, 2)

@@ -47,13 +47,15 @@ CAMERAS = {
     "combined": dict(noise_sigma=4.0, blur_sigma=0.7, jpeg_quality=85, falloff=0.25,
                      specular=0.5),
 }
-#: measured 2026-12-13 (max |dI_s| over the four patterns, and where)
+#: measured 2026-12-13 (max |dI_s| over the four patterns, and where). All three: the tube is
+#: lost against the dark backdrop where black beads touch its edge (rows found 144-296 of 300,
+#: columns 275-1198 of 1200); and, with the true tube, the layer behind of white or cream beads
+#: at 12 % (grey 14-30) is the black beads' own shaded rim (23-48) in colour, so it reads black
+#: (I_s off by 0.26, 0.14, 0.09 with the true tube).
 KNOWN_FAILURES = {
-    "black_white": "0.204 (bottom): the tube edge is lost against the dark backdrop (rows "
-                   "found 144-296 of 300); with the true tube 0.256, black beads and void alike",
-    "white_black": "0.148 (bottom), as black_white",
-    "cream_black": "0.194 (left), as black_white",
-    "green_orange": "0.072 (left)",
+    "black_white": "0.204 (bottom): tube edge lost; layer behind reads black",
+    "white_black": "0.148 (bottom): tube edge lost; layer behind reads black",
+    "cream_black": "0.194 (left): tube edge lost; layer behind reads black",
 }
 
 
