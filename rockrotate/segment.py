@@ -15,13 +15,15 @@ illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q
 in [-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
 correction, Huber-robust). A component of a flat surface (no brightness spread beyond its
 noise: a void, the backdrop) is never a bead colour, since a sphere's shading spreads a bead
-colour's pixels in ``w``. Of the colour clusters nearly as heavy as the heaviest, the lit one
-(bead faces are lit; voids and the layer behind are dark and can outweigh a bead colour) and
-the lit one of those nearly as heavy as it and unlike it (another hue, or the same hue but
-``SHADOW_GAP[0]`` brighter or darker) are the cores of the bead colours; when that second one
-is only the first's shadow (same hue, a shadow's gap darker, far lighter) the beads have one
-colour. Other components join a core when they are its own shading or highlight; the rest
-are "neither" (the shadowed layer of beads behind, voids).
+colour's pixels in ``w``. Of the colour clusters nearly as heavy as the heaviest lit one (a
+cluster is unlit when its brightest component lies a shadow's gap below that of a substantial
+other), the brightest (bead faces are lit; voids and the layer behind are dark and can
+outweigh a bead colour) and the brightest of those nearly as heavy as it and unlike it
+(another hue, or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the
+bead colours; when that second one is only the first's shadow (same hue, a shadow's gap
+darker, far lighter) the beads have one colour. Other components join a core when they are
+its own shading or highlight; the rest are "neither" (the shadowed layer of beads behind,
+voids).
 
 With two distinct hues each pixel takes the hue of the nearer core (pooled chromaticity
 metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
@@ -697,7 +699,9 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
 
 def _label_components(means, covs, weights, colors, x=None):
     """Classes of the components: of the colour clusters (:func:`_colour_clusters`, flat
-    surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest, the brightest
+    surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest lit one (not
+    ``SHADOW_GAP[0]`` darker at its brightest than a cluster of ``SHADOW_WEIGHT`` of its mass
+    or more), the brightest
     one's heaviest component, and the brightest of those unlike it (another hue, or the same
     hue at least ``SHADOW_GAP[0]`` brighter or darker) within ``RIVAL_SHARE`` of it and of the
     heaviest of them, are the cores of the two bead colours, unless the second is the first's
@@ -730,8 +734,16 @@ def _label_components(means, covs, weights, colors, x=None):
         order = [clusters[i] for i in np.argsort(mass)[::-1]]
         # of the clusters nearly as heavy as the heaviest, the lit one (bead faces are lit;
         # a void or the layer behind, dark, can outweigh a bead colour)
-        top_mass = float(weights[order[0]].sum())
-        heavy = [cl for cl in order if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
+        # a cluster whose brightest component lies a shadow's gap below that of a
+        # substantial other one (a void and the layer behind, chained) is no lit bead face
+        top_w = [float(means[cl, 2].max()) for cl in order]
+        masses = [float(weights[cl].sum()) for cl in order]
+        lit = [cl for n, cl in enumerate(order)
+               if not any(masses[m] >= SHADOW_WEIGHT * masses[n]
+                          and top_w[m] > top_w[n] + SHADOW_GAP[0] for m in range(len(order)))]
+        lit = lit or order
+        top_mass = float(weights[lit[0]].sum())
+        heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
         k1 = max(order[0], key=lambda k: weights[k])

@@ -294,3 +294,26 @@ def test_a_void_inside_a_broad_neither_cloud_is_neither_in_the_lut(rng):
     blend = np.log(0.5 * (_linear_of(means[1]) + _linear_of(means[5])))
     u = ((blend[0] - blend[1]) / math.sqrt(2), (blend[0] + blend[1] - 2 * blend[2]) / math.sqrt(6))
     assert label(u[0], u[1], float(blend.mean())) in (1, 2)
+
+
+def test_a_heavy_unlit_cluster_is_not_the_first_bead_colour(rng):
+    # The mixture of a twin-rendered photograph under weak ambient light (0.2) with a 40 %
+    # fall-off (small red beads at the left end; full covariances: the chaining depends on
+    # them): red (4, 5), blue (1, 3), and the voids (2) chained with the red layer behind
+    # (0) into the heaviest cluster (0.47). Its brightest component lies 2.7 below blue's:
+    # no lit bead face. As the first colour it took red's place (I_s off by 0.047).
+    from rockrotate.segment import _label_components
+
+    means = np.array([[0.808, 0.577, -5.647], [-0.86, -1.842, -2.102], [-0.058, -0.329, -4.835],
+                      [-0.835, -1.821, -3.225], [1.822, 1.352, -2.33], [1.898, 1.41, -3.333]])
+    covs = np.array([
+        [[0.0547, 0.0375, 0.0917], [0.0375, 0.0297, 0.0653], [0.0917, 0.0653, 0.1818]],
+        [[0.016, 0.0215, 0.0382], [0.0215, 0.0352, 0.0591], [0.0382, 0.0591, 0.1307]],
+        [[0.0336, 0.0536, 0.0973], [0.0536, 0.0943, 0.159], [0.0973, 0.159, 0.3709]],
+        [[0.0235, 0.0321, -0.0968], [0.0321, 0.0504, -0.144], [-0.0968, -0.144, 0.4503]],
+        [[0.0326, 0.0261, -0.0555], [0.0261, 0.0242, -0.0471], [-0.0555, -0.0471, 0.1339]],
+        [[0.0185, 0.0149, 0.0586], [0.0149, 0.0155, 0.0531], [0.0586, 0.0531, 0.2195]]])
+    weights = np.array([0.148, 0.053, 0.325, 0.229, 0.039, 0.207])
+    weights = weights / weights.sum()
+    classes = _label_components(means, covs, weights, None, _draw(rng, means, covs, weights))[0]
+    assert {classes[3], classes[5]} == {1, 2} and classes[2] == 0 and classes[0] == 0
