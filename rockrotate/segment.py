@@ -346,11 +346,12 @@ def _lookup_table_cached(model):
             if any(_chroma_distance(arr["means"][k], arr["covs"][k], arr["means"][j],
                                     arr["covs"][j]) < CHROMA_DISTINCT for j in model.cores):
                 roles[k] = -1
-        lut_neither(lut, arr["means"], np.ascontiguousarray(prec), log_norms,
-                    np.ascontiguousarray(np.linalg.inv(cov_u)),
-                    np.log(arr["weights"]) - 0.5 * logdet_u, roles, axes,
-                    -np.log(span), np.maximum(lin, 1e-6), blend_precision,
-                    np.array([arr["means"][k, 2] for k in model.cores]))
+        if np.any(roles == 0):
+            lut_neither(lut, arr["means"], np.ascontiguousarray(prec), log_norms,
+                        np.ascontiguousarray(np.linalg.inv(cov_u)),
+                        np.log(arr["weights"]) - 0.5 * logdet_u, roles, axes,
+                        -np.log(span), np.maximum(lin, 1e-6), blend_precision,
+                        np.array([arr["means"][k, 2] for k in model.cores]))
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
     lut.setflags(write=False)
