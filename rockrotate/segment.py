@@ -15,23 +15,30 @@ illumination field (a quadratic polynomial over the tube frame, ``p`` along, ``q
 in [-1/2, 1/2]) fitted jointly by expectation-maximisation (EM segmentation with bias-field
 correction, Huber-robust). A component of a flat surface (no brightness spread beyond its
 noise: a void, the backdrop) is never a bead colour, since a sphere's shading spreads a bead
-colour's pixels in ``w``. Of the colour clusters nearly as heavy as the heaviest, the lit one
-(bead faces are lit; voids and the layer behind are dark and can outweigh a bead colour) and
-the lit one of those nearly as heavy as it and unlike it (another hue, or the same hue but
-``SHADOW_GAP[0]`` brighter or darker) are the cores of the bead colours; when that second one
-is only the first's shadow (same hue, a shadow's gap darker, far lighter) the beads have one
-colour. Other components join a core when they are its own shading or highlight; the rest
-are "neither" (the shadowed layer of beads behind, voids).
+colour's pixels in ``w``. Of the colour clusters nearly as heavy as the heaviest lit one (a
+cluster is unlit when its brightest component lies a shadow's gap below that of a substantial
+other), the brightest (bead faces are lit; voids and the layer behind are dark and can
+outweigh a bead colour) and the brightest of those nearly as heavy as it and unlike it
+(another hue, or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the
+bead colours; when that second one is only the first's shadow (same hue, a shadow's gap
+darker, far lighter) the beads have one colour. Other components join a core when they are
+its own shading or highlight; the rest are "neither" (the shadowed layer of beads behind,
+voids).
 
 With two distinct hues each pixel takes the hue of the nearer core (pooled chromaticity
 metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
 brighter than both cores, go to the more probable colour), and is "neither" below that hue's
 shade floor, found by minimum-error thresholding of the hue's brightness histogram (Kittler &
-Illingworth). With hues too alike (black and white, say) each pixel takes the class of largest
-posterior mass. Clipped pixels are neither, and so are pixels that a flat surface's component
-explains better than the bead colour they would take. Without given colours A is the colour
-whose lit bead faces are smaller; with ``colors`` the colours are matched to the nominal ones
-after fitting one gain per channel (which absorbs a white-balance cast).
+Illingworth), or when a "neither" component of another hue (a void, the layer behind of the
+other colour) explains it better than its hue's bead colour does (that colour's chromaticity
+density times a flat density over its shading), unless it is a blend of the two bead colours
+(an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
+white light (a highlight). With hues too alike (black and white, say) each pixel takes the
+class of largest posterior mass. Clipped pixels are neither, and so are pixels that a flat
+surface's component explains better than the bead colour they would take. Without given
+colours A is the colour whose lit bead faces are smaller; with ``colors`` the colours are
+matched to the nominal ones after fitting one gain per channel (which absorbs a white-balance
+cast).
 
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
@@ -70,6 +77,7 @@ FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core 
                            # bead's rim, lit by the ambient share (>= ~0.2) alone
 SHADE_RANGE = 0.6          # log-brightness range of one colour's shading around its core [-]
 FLAT_SHADE = 0.1           # least brightness spread beyond noise of a shaded bead colour [-]
+BLEND_SLACK = 0.1          # chromaticity slack of a blend of two colours about the ideal one [-]
 TIGHT_FACTOR = 2.0         # a bead colour is at most this much broader in chromaticity than the
                            # tightest shaded component (dark voids and blends are broader) [-]
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
@@ -318,6 +326,32 @@ def _lookup_table_cached(model):
               arr["classes"], axes, N_U, N_W, floor, *hue,
               np.array(model.dark_floor if model.dark_floor is not None else (0.0, 0.0, 0.0),
                        dtype=np.float64), lut)
+    if model.shade_floor is not None and model.cores is not None:
+        from .gmm import lut_neither
+
+        # bins a neither component (void, the layer behind) explains better than the hue's
+        # bead colour: a bead pixel's brightness spreads evenly over its colour's shading
+        top = np.array([arr["means"][k, 2] for k in model.cores]) + 0.5 * SHADE_RANGE
+        span = np.maximum(top - np.asarray(model.shade_floor), SHADE_RANGE)
+        lin = np.stack([_linear_of(arr["means"][k]) for k in model.cores])
+        # a real blend strays from the ideal linear mixture (optics, gamma, JPEG): its
+        # chromaticity is as certain as the cores' and BLEND_SLACK
+        ka, kb = model.cores
+        blend_precision = np.linalg.inv(0.5 * (arr["covs"][ka, :2, :2] + arr["covs"][kb, :2, :2])
+                                        + BLEND_SLACK ** 2 * np.eye(2))
+        # a neither component of a bead colour's hue is that colour's shadow or its layer
+        # behind: the shade floor splits it from the colour, not this rule
+        roles = arr["classes"].copy()
+        for k in np.flatnonzero(roles == 0):
+            if any(_chroma_distance(arr["means"][k], arr["covs"][k], arr["means"][j],
+                                    arr["covs"][j]) < CHROMA_DISTINCT for j in model.cores):
+                roles[k] = -1
+        if np.any(roles == 0):
+            lut_neither(lut, arr["means"], np.ascontiguousarray(prec), log_norms,
+                        np.ascontiguousarray(np.linalg.inv(cov_u)),
+                        np.log(arr["weights"]) - 0.5 * logdet_u, roles, axes,
+                        -np.log(span), np.maximum(lin, 1e-6), blend_precision,
+                        np.array([arr["means"][k, 2] for k in model.cores]))
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
     lut.setflags(write=False)
@@ -550,16 +584,22 @@ def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
 
 
 # --------------------------------------------------------------------------- labelling
+def _linear_of(mean) -> NDArray:
+    """Linear RGB (3,) of a feature vector ``(u1, u2, w)`` (the inverse of the log features;
+    may hold values <= 0 where the colour is darker than ``EPS``)."""
+    u1, u2, lw = mean
+    l_r = lw + u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_g = lw - u1 / math.sqrt(2) + u2 / math.sqrt(6)
+    l_b = lw - 2 * u2 / math.sqrt(6)
+    return np.exp([l_r, l_g, l_b]) - EPS
+
+
 def _lit_colour(means, weights, members) -> NDArray:
     """Typical sRGB colour (3,) in [0, 1] of a group: its brightest-heavy component mean."""
     m = means[members]
     w = weights[members]
     j = members[int(np.argmax(w * np.exp(m[:, 2])))]
-    u1, u2, lw = means[j]
-    l_r = lw + u1 / math.sqrt(2) + u2 / math.sqrt(6)
-    l_g = lw - u1 / math.sqrt(2) + u2 / math.sqrt(6)
-    l_b = lw - 2 * u2 / math.sqrt(6)
-    lin = np.clip(np.exp([l_r, l_g, l_b]) - EPS, 0, 1)
+    lin = np.clip(_linear_of(means[j]), 0, 1)
     return np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055)
 
 
@@ -638,9 +678,11 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     members = list(range(k)) if members is None else [int(m) for m in members]
     dist = {(i, j): _chroma_distance(means[i], covs[i], means[j], covs[j])
             for i in members for j in members if j > i}
+    sd_w = np.sqrt(covs[:, 2, 2])
     group = {i: {i} for i in members}
     for (i, j), d in sorted(dist.items(), key=lambda item: item[1]):
-        if d >= CHROMA_DISTINCT or abs(means[i][2] - means[j][2]) >= SHADE_RANGE:
+        reach = max(SHADE_RANGE, 2.0 * min(sd_w[i], sd_w[j]))
+        if d >= CHROMA_DISTINCT or abs(means[i][2] - means[j][2]) >= reach:
             continue
         gi, gj = group[i], group[j]
         if gi is gj or any(dist[min(a, b), max(a, b)] >= CHROMA_DISTINCT
@@ -658,7 +700,9 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
 
 def _label_components(means, covs, weights, colors, x=None):
     """Classes of the components: of the colour clusters (:func:`_colour_clusters`, flat
-    surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest, the brightest
+    surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest lit one (not
+    ``SHADOW_GAP[0]`` darker at its brightest than a cluster of ``SHADOW_WEIGHT`` of its mass
+    or more), the brightest
     one's heaviest component, and the brightest of those unlike it (another hue, or the same
     hue at least ``SHADOW_GAP[0]`` brighter or darker) within ``RIVAL_SHARE`` of it and of the
     heaviest of them, are the cores of the two bead colours, unless the second is the first's
@@ -691,8 +735,16 @@ def _label_components(means, covs, weights, colors, x=None):
         order = [clusters[i] for i in np.argsort(mass)[::-1]]
         # of the clusters nearly as heavy as the heaviest, the lit one (bead faces are lit;
         # a void or the layer behind, dark, can outweigh a bead colour)
-        top_mass = float(weights[order[0]].sum())
-        heavy = [cl for cl in order if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
+        # a cluster whose brightest component lies a shadow's gap below that of a
+        # substantial other one (a void and the layer behind, chained) is no lit bead face
+        top_w = [float(means[cl, 2].max()) for cl in order]
+        masses = [float(weights[cl].sum()) for cl in order]
+        lit = [cl for n, cl in enumerate(order)
+               if not any(masses[m] >= SHADOW_WEIGHT * masses[n]
+                          and top_w[m] > top_w[n] + SHADOW_GAP[0] for m in range(len(order)))]
+        lit = lit or order
+        top_mass = float(weights[lit[0]].sum())
+        heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
         k1 = max(order[0], key=lambda k: weights[k])
