@@ -321,6 +321,8 @@ def wall_layer(length: float, side: float, radii_choices, probabilities, *, rng,
 # Experiment specification, metadata and the folder writer
 
 FIDELITIES = ("continuum", "periodic", "tube")
+DEFAULT_ROCK_DEG = 30.0  # the paper's rock angle (Sec. IV) [deg]
+_TILT_DEG = 60.0  # the protocol's tilt past repose before a turn [deg]
 DEM_MISSING = "not available yet: needs the DEM engine"
 
 
@@ -344,6 +346,10 @@ class ExperimentSpec:
         ``continuum``, ``periodic`` or ``tube``.
     seed : int
         Seed of every random thing in the run.
+    rock_deg : float
+        Rock angle theta [deg] of the protocol (paper: about 30), in (0, 60): below the
+        protocol's 60 degree tilt past repose. The DEM rungs flow at it; the continuum rung's
+        legs do not depend on it (U cancels in t_f = L/U, Eq. 16).
     """
 
     small_mm: float
@@ -354,6 +360,7 @@ class ExperimentSpec:
     rocks: int = 12
     fidelity: str = "continuum"
     seed: int = 1
+    rock_deg: float = DEFAULT_ROCK_DEG
 
     def __post_init__(self):
         for name in ("small_mm", "large_mm", "length_cm", "height_cm"):
@@ -370,12 +377,23 @@ class ExperimentSpec:
         _check("fidelity", self.fidelity, self.fidelity in FIDELITIES, f"one of {FIDELITIES}")
         _check("seed", self.seed, isinstance(self.seed, int) and self.seed >= 0,
                "an integer >= 0")
+        _check("rock_deg", self.rock_deg, isinstance(self.rock_deg, (int, float))
+               and 0.0 < self.rock_deg < _TILT_DEG,
+               f"in (0, {_TILT_DEG:g}) degrees (below the tilt past repose)")
+
+    def protocol(self, trial: str = "rock_rotate", rocks: int | None = None):
+        """The :class:`twin.protocol.Protocol` of one trial at the spec's rock angle."""
+        from .protocol import Protocol
+
+        return Protocol.from_deg(rock_angle_deg=self.rock_deg, tilt_angle_deg=_TILT_DEG,
+                                 trial=trial, rocks=self.rocks if rocks is None else rocks)
 
     @property
     def name(self) -> str:
-        """Folder-friendly name, e.g. ``d3-5_L46_H1.8``."""
+        """Folder-friendly name, e.g. ``d3-5_L46_H1.8`` (``_rock24`` if not at 30 degrees)."""
         return (f"d{self.small_mm:g}-{self.large_mm:g}_L{self.length_cm:g}_H{self.height_cm:g}"
-                + ("" if self.concentration == 0.5 else f"_c{self.concentration:g}"))
+                + ("" if self.concentration == 0.5 else f"_c{self.concentration:g}")
+                + ("" if self.rock_deg == DEFAULT_ROCK_DEG else f"_rock{self.rock_deg:g}"))
 
     def case(self):
         """The continuum rung's case (SI)."""
@@ -409,6 +427,15 @@ def require_fidelity(fidelity: str, *, available=("continuum",)) -> None:
     _check("fidelity", fidelity, fidelity in FIDELITIES, f"one of {FIDELITIES}")
     if fidelity not in available:
         raise SimulationError(f"--fidelity {fidelity}: {DEM_MISSING}")
+
+
+def require_rock_angle(fidelity: str, rock_deg: float) -> None:
+    """Refuse a rock angle other than the paper's at the continuum rung, whose legs do not
+    depend on it (U cancels in t_f = L/U): it would change nothing but the folder's name."""
+    if fidelity == "continuum" and rock_deg != DEFAULT_ROCK_DEG:
+        raise SimulationError(f"--rock-deg {rock_deg:g}: the continuum rung has no rock angle "
+                              "(its legs depend on L/H, not on U); use --fidelity periodic "
+                              "or tube")
 
 
 def toml_text(data: dict) -> str:
@@ -560,18 +587,16 @@ def continuum_experiment(spec: ExperimentSpec, config=None) -> ContinuumExperime
     profiles, intensity = simulate([case], rocks=spec.rocks, config=config)
     table = series_table(case, profiles[0], intensity[0], config=config)
     verdict = classify_series(table)
-    parameters = {"continuum": config_dict(config), "protocol": protocol_parameters(spec.rocks)}
+    parameters = {"continuum": config_dict(config), "protocol": protocol_parameters(spec)}
     return ContinuumExperiment(spec=spec, table=table, profiles=profiles[0], verdict=verdict,
                                parameters=parameters)
 
 
-def protocol_parameters(rocks: int) -> dict:
+def protocol_parameters(spec: ExperimentSpec) -> dict:
     """The protocol's parameters (both trials share them) for twin.toml."""
     from dataclasses import asdict
 
-    from .protocol import Protocol
-
-    out = asdict(Protocol(rocks=rocks))
+    out = asdict(spec.protocol())
     out.pop("trial")
     return out
 
@@ -584,7 +609,7 @@ def dem_twin_toml(spec: ExperimentSpec, rung: str, config, bead, tube, camera) -
     parameters = {rung: asdict(config), "material": asdict(bead),
                   "tube": {k: list(v) if isinstance(v, tuple) else v
                            for k, v in asdict(tube).items()},
-                  "protocol": protocol_parameters(spec.rocks), "camera": camera.to_dict()}
+                  "protocol": protocol_parameters(spec), "camera": camera.to_dict()}
     return twin_toml(spec, parameters)
 
 
@@ -697,7 +722,7 @@ def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: in
     with the number probability that makes the wall's area fraction of small beads c(v):
     ``(c / r_A^2) / (c / r_A^2 + (1 - c) / r_B^2)``. A second, shadowed layer fills the gaps.
     """
-    from .protocol import Protocol, build_schedule
+    from .protocol import build_schedule
     from .render import render
     from .units import CM, MM
 
@@ -705,7 +730,7 @@ def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: in
     side = spec.height_cm * CM
     length = spec.length_cm * CM
     radii = np.array([spec.small_mm, spec.large_mm]) * 0.5 * MM
-    phase = [p for p in build_schedule(Protocol(trial=trial, rocks=rock + 1))
+    phase = [p for p in build_schedule(spec.protocol(trial, rock + 1))
              if p.kind == "rock"][rock]
     wall = phase.facing_wall
     n = profile.shape[0]
@@ -831,7 +856,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
 
     from .config import Material, Tube
     from .engine import Simulation
-    from .protocol import TRIALS, Protocol, ScheduleGravity, run_schedule
+    from .protocol import TRIALS, ScheduleGravity, run_schedule
     from .render import Camera, render
     from .units import CM
 
@@ -849,7 +874,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     checkpoints = out / "checkpoints"
     extra: dict[tuple, dict] = {}
     for trial in TRIALS:
-        protocol = Protocol(trial=trial, rocks=spec.rocks)
+        protocol = spec.protocol(trial)
         phases = protocol.schedule()
         gravity = ScheduleGravity(protocol.gravity)
         done = sorted(checkpoints.glob(f"{trial}_phase*.npz"))
@@ -887,13 +912,14 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
             sim.save_checkpoint(checkpoints / f"{trial}_phase{index:03d}.npz")
             if progress is not None:
                 progress(1)
-    table = _truth_from_disk(writer, spec.rocks, checkpoints)
+    table = _truth_from_disk(writer, spec, checkpoints)
     verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
                "source": "label images of the rendered photographs (tube rung)"}
     return write_finished(out, spec, table, verdict, toml)
 
 
-def _truth_from_disk(writer: FolderWriter, rocks: int, checkpoints: Path) -> pd.DataFrame:
+def _truth_from_disk(writer: FolderWriter, spec: ExperimentSpec,
+                     checkpoints: Path) -> pd.DataFrame:
     """truth.csv rows from the label images and profile records on disk (resume-safe)."""
     import json
 
@@ -901,11 +927,11 @@ def _truth_from_disk(writer: FolderWriter, rocks: int, checkpoints: Path) -> pd.
     from rockrotate.grid import cell_counts
     from rockrotate.mixing import fraction_a, intensity_of_segregation
 
-    from .protocol import TRIALS, Protocol
+    from .protocol import TRIALS
 
     rows = []
     for trial in TRIALS:
-        for index, phase in enumerate(Protocol(trial=trial, rocks=rocks).schedule()):
+        for index, phase in enumerate(spec.protocol(trial).schedule()):
             if phase.side is None:
                 continue
             labels = cv2.imread(str(writer.label_path(trial, phase.side, phase.step)),

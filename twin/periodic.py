@@ -39,8 +39,11 @@ sample's overshoot. The bed accelerates from rest, so U_bar includes the start-u
 (the slice at 30 degrees need not reach a steady flow within a leg, and with the default
 walls it does not: it is still accelerating when the leg ends, ``end_speed`` 1.1-1.9 ``U_bar``
 in the 3/5 mm, 46 cm run, 2 for a uniform acceleration, 1 for a steady flow; truth.csv records
-it per leg). A bed that does not travel ``L`` within ``max_leg_time`` ends the leg there and
-the leg is flagged ``capped``.
+it per leg). A bed that comes to rest before it has travelled ``L`` (below its angle of
+repose: the 3/5 mm bed at 24 degrees flows 4 cm and stops) ends the leg as soon as its kinetic
+energy per unit mass falls below ``stop_kinetic_energy`` (the protocol's settle criterion), at
+least ``stop_min_time`` into the leg; the leg is flagged ``stopped``. A bed that does neither
+within ``max_leg_time`` ends the leg there and the leg is flagged ``capped``.
 
 Photographs
 -----------
@@ -100,6 +103,12 @@ class PeriodicConfig:
         Simulated time between U_bar samples [s].
     max_leg_time : float
         Cap on one leg [s] (a bed that does not travel L by then is flagged).
+    stop_kinetic_energy : float
+        A leg whose bed has come to rest, kinetic energy per unit bead mass below this
+        [J kg^-1] (the protocol's settle criterion, 1e-6: rms speed 1.4 mm/s), ends there,
+        flagged ``stopped``, before the bed has travelled L.
+    stop_min_time : float
+        Do not test for a stopped bed before this long into the leg [s] (it starts at rest).
     rest_time : float
         After a leg, the bed comes to rest: velocities zeroed, then this long under the leg's
         gravity without its streamwise component, so that it is photographed packed and at
@@ -118,10 +127,12 @@ class PeriodicConfig:
     sample_interval: float = 2e-3
     max_leg_time: float = 60.0
     rest_time: float = 0.05
+    stop_kinetic_energy: float = 1e-6
+    stop_min_time: float = 0.2
 
     def __post_init__(self):
         for name in ("slice_length", "youngs_modulus", "settle_time", "sample_interval",
-                     "max_leg_time", "max_speed"):
+                     "max_leg_time", "max_speed", "stop_kinetic_energy"):
             value = getattr(self, name)
             _check(name, value, isinstance(value, (int, float)) and math.isfinite(value)
                    and value > 0, "a number > 0")
@@ -131,6 +142,8 @@ class PeriodicConfig:
                "in (0, 0.75)")
         _check("rest_time", self.rest_time, isinstance(self.rest_time, (int, float))
                and math.isfinite(self.rest_time) and self.rest_time >= 0, "a number >= 0 s")
+        _check("stop_min_time", self.stop_min_time, isinstance(self.stop_min_time, (int, float))
+               and 0 <= self.stop_min_time <= self.max_leg_time, "in [0, max_leg_time] s")
         _check("dt_fraction", self.dt_fraction, 0 < self.dt_fraction <= 1, "in (0, 1]")
         _check("threads", self.threads, isinstance(self.threads, int) and self.threads >= 1,
                "an integer >= 1")
@@ -307,6 +320,7 @@ class LegResult:
     bed accelerating uniformly from rest, U_bar for one that flows steadily from the start
     travelled : float, distance the bed's centre of mass moved downhill [m]
     capped : bool, the leg hit ``max_leg_time`` before the bed travelled L
+    stopped : bool, the bed came to rest before it travelled L (the leg ended there)
     steps : int, engine steps (flow and rest)
     """
 
@@ -316,6 +330,7 @@ class LegResult:
     end_speed: float
     travelled: float
     capped: bool
+    stopped: bool
     steps: int
 
 
@@ -328,8 +343,9 @@ def run_leg(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) ->
     dt = piece.integration.dt
     k = max(1, int(round(config.sample_interval / dt)))
     mass = piece.radii ** 3
+    total_mass = float(np.sum(sim.state.mass))
     mass = mass / mass.sum()
-    travelled, speed_before, capped = 0.0, 0.0, False
+    travelled, speed_before, capped, stopped = 0.0, 0.0, False, False
     while True:
         sim.run(k)
         speed = downhill * float(mass @ sim.velocities[:, 0])
@@ -339,6 +355,10 @@ def run_leg(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) ->
             break
         if sim.time >= config.max_leg_time:
             capped = True
+            break
+        if (sim.time >= config.stop_min_time and float(sum(sim.kinetic_energy())) / total_mass
+                < config.stop_kinetic_energy):
+            stopped = True
             break
     if travelled <= 0:
         raise SimulationError(f"periodic leg: the bed did not move downhill in {sim.time:.3g} s "
@@ -350,8 +370,7 @@ def run_leg(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) ->
         positions, steps = rest.positions, steps + rest.step
     return LegResult(positions=positions, duration=sim.time,
                      mean_speed=travelled / sim.time, end_speed=speed_before,
-                     travelled=travelled, capped=capped,
-                     steps=steps)
+                     travelled=travelled, capped=capped, stopped=stopped, steps=steps)
 
 
 def legs(trial: str, rocks: int, protocol=None) -> list[dict]:
@@ -380,12 +399,14 @@ def turn_over(positions) -> np.ndarray:
 
 
 def run_trial(piece: PeriodicSlice, trial: str, rocks: int, config: PeriodicConfig, *,
-              start=None, on_leg=None) -> list[LegResult]:
+              start=None, on_leg=None, protocol=None) -> list[LegResult]:
     """All legs of one trial from the settled slice; ``on_leg(leg, result)`` after each.
 
-    ``start = (first_rock, positions)`` resumes after a finished leg (positions at its end).
+    ``start = (first_rock, positions)`` resumes after a finished leg (positions at its end);
+    ``protocol`` (a :class:`twin.protocol.Protocol` of this trial and rocks, e.g. at another
+    rock angle) replaces the default one.
     """
-    plan = legs(trial, rocks)
+    plan = legs(trial, rocks, protocol)
     first, positions = (0, piece.positions) if start is None else start
     results = []
     for leg in plan[first:]:
@@ -437,7 +458,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     Writes the DESIGN layout (photographs and label images via
     :class:`twin.experiments.FolderWriter`), ``truth.csv`` (trial, side, step, the label
     image's I_s and fraction of A, near-wall and bulk row profiles, per-leg U_bar, t_f,
-    capped, near-base small fraction), ``experiment.toml``, ``verdict.json`` (rockrotate's
+    capped, stopped, near-base small fraction), ``experiment.toml``, ``verdict.json`` (rockrotate's
     verdict on the label-image series) and ``twin.toml`` (last; it marks the folder finished).
     Every leg's end state goes to ``EXP/checkpoints``; a killed run resumes after its last
     finished leg. Returns the verdict dictionary.
@@ -489,7 +510,7 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
                       "rock": leg["rock"], "mean_speed": result.mean_speed,
                       "end_speed": result.end_speed,
                       "flow_time": length / result.mean_speed, "leg_time": result.duration,
-                      "capped": result.capped,
+                      "capped": result.capped, "stopped": result.stopped,
                       "near_base_small_fraction": near_base_fraction(
                           result.positions, piece.radii, piece.species, gravity=leg["gravity"],
                           side=side, depth=d_large)}
@@ -500,14 +521,15 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
             if progress is not None:
                 progress(1)
 
-        run_trial(piece, trial, spec.rocks, config, start=start, on_leg=on_leg)
-    table = truth_table(writer, spec.rocks, checkpoints)
+        run_trial(piece, trial, spec.rocks, config, start=start, on_leg=on_leg,
+                  protocol=spec.protocol(trial))
+    table = truth_table(writer, spec, checkpoints)
     verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
                "source": "label images of the rendered photographs (periodic rung)"}
     return write_finished(out, spec, table, verdict, toml)
 
 
-def truth_table(writer, rocks: int, checkpoints: Path):
+def truth_table(writer, spec, checkpoints: Path):
     """truth.csv rows from the label images and leg records on disk (resume-safe), sorted by
     (trial, side, step) as :meth:`twin.experiments.FolderWriter.finish` sorts them."""
     import cv2
@@ -519,7 +541,7 @@ def truth_table(writer, rocks: int, checkpoints: Path):
 
     rows = []
     for trial in TRIALS:
-        for leg in legs(trial, rocks):
+        for leg in legs(trial, spec.rocks, spec.protocol(trial)):
             labels = cv2.imread(str(writer.label_path(trial, leg["side"], leg["step"])),
                                 cv2.IMREAD_UNCHANGED)
             counts = cell_counts(labels, writer.grid)

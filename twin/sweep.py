@@ -22,8 +22,8 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import SimulationError
-from .experiments import (ExperimentSpec, experiment_toml, protocol_parameters, require_fidelity,
-                          twin_toml)
+from .experiments import (DEFAULT_ROCK_DEG, ExperimentSpec, experiment_toml, protocol_parameters,
+                          require_fidelity, twin_toml)
 
 TABLE_ONE_PAIRS = ((2.0, 5.0), (2.0, 4.0), (3.0, 5.0), (2.0, 3.0), (3.0, 4.0))  # [mm]
 TABLE_ONE_LENGTHS_CM = (46.0, 76.0, 130.0, 185.0, 246.0)
@@ -57,13 +57,14 @@ def parse_size_ratios(tokens, *, large_mm: float = 5.0) -> list[tuple[float, flo
 
 def sweep_specs(pairs=TABLE_ONE_PAIRS, lengths_cm=TABLE_ONE_LENGTHS_CM, *,
                 height_cm: float = 1.8, concentration: float = 0.5, rocks: int | None = None,
-                fidelity: str = "continuum", seed: int = 1) -> list[ExperimentSpec]:
-    """Every (pair, length) combination as an :class:`ExperimentSpec`."""
+                fidelity: str = "continuum", seed: int = 1,
+                rock_deg: float = DEFAULT_ROCK_DEG) -> list[ExperimentSpec]:
+    """Every (pair, length) combination as an :class:`ExperimentSpec` (rock angle [deg])."""
     if rocks is None:
         rocks = CONTINUUM_ROCKS if fidelity == "continuum" else 12
     return [ExperimentSpec(small_mm=s, large_mm=l, length_cm=float(length), height_cm=height_cm,
                            concentration=concentration, rocks=rocks, fidelity=fidelity,
-                           seed=seed)
+                           seed=seed, rock_deg=rock_deg)
             for s, l in pairs for length in lengths_cm]
 
 
@@ -174,7 +175,7 @@ def run_sweep(specs, out, *, config=None, tube_config=None, periodic_config=None
     _check_one_fidelity(fidelities)
     config = config or ContinuumConfig()
     parameters = {"continuum": config_dict(config)}
-    tomls = [twin_toml(s, {**parameters, "protocol": protocol_parameters(s.rocks)})
+    tomls = [twin_toml(s, {**parameters, "protocol": protocol_parameters(s)})
              for s in specs]
     rows: dict[int, dict] = {}
     todo = []

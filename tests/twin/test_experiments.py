@@ -194,3 +194,35 @@ def test_tube_rung_runs_the_engine_through_the_protocol_and_resumes(tmp_path):
     tube_experiment(spec, exp, tube_config=config)
     assert label.read_bytes() == before
     assert pd.read_csv(exp / "truth.csv").equals(truth)
+
+
+def test_rock_angle_is_validated_named_and_sets_the_protocol():
+    from twin.experiments import protocol_parameters, require_rock_angle
+    from twin.units import DEG
+
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rock_deg=24)
+    assert spec.name == "d3-5_L46_H1.8_rock24"  # a sweep keeps 24 and 30 degrees apart
+    assert ExperimentSpec(small_mm=3, large_mm=5, length_cm=46).rock_deg == 30.0
+    protocol = spec.protocol("control")
+    assert protocol.rock_angle == pytest.approx(24 * DEG, rel=1e-15)
+    assert protocol.trial == "control" and protocol.rocks == spec.rocks
+    assert protocol_parameters(spec)["rock_angle"] == pytest.approx(24 * DEG, rel=1e-15)
+    for bad in (0.0, 60.0, -5.0, float("nan")):
+        with pytest.raises(SimulationError, match=r"^rock_deg must be in \(0, 60\) degrees"):
+            ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rock_deg=bad)
+    require_rock_angle("continuum", 30.0)
+    require_rock_angle("periodic", 24.0)
+    with pytest.raises(SimulationError, match="--rock-deg 24: the continuum rung has no rock"):
+        require_rock_angle("continuum", 24.0)
+
+
+def test_twin_experiment_cli_rock_angle_errors_are_one_line(tmp_path, capsys):
+    base = ["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46"]
+    assert main([*base, "--rock-deg", "24", "--out", str(tmp_path / "a")]) != 0
+    assert main([*base, "--fidelity", "periodic", "--rock-deg", "75",
+                 "--out", str(tmp_path / "b")]) != 0
+    errors = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert len(errors) == 2
+    assert "continuum rung has no rock angle" in errors[0]
+    assert "rock_deg must be in (0, 60) degrees" in errors[1] and "75" in errors[1]
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -151,6 +151,24 @@ def test_config_validation():
         PeriodicConfig(youngs_modulus=float("nan"))
     with pytest.raises(SimulationError, match="periodic box length along x"):
         tiny_slice(config=replace(TINY, slice_length=0.005))
+    with pytest.raises(SimulationError, match=r"stop_min_time must be in \[0, max_leg_time\]"):
+        PeriodicConfig(stop_min_time=100.0)
+    with pytest.raises(SimulationError, match="stop_kinetic_energy must be a number > 0"):
+        PeriodicConfig(stop_kinetic_energy=0.0)
+
+
+def test_a_bed_below_its_repose_angle_stops_and_ends_the_leg(piece):
+    """At 12 degrees (tan 12 = 0.21, below the beads' friction 0.3) the bed shifts as the
+    slope is applied and comes to rest: the leg ends then (stopped, short of L), not at the
+    cap, and the bed at rest meets the settle criterion."""
+    a = math.radians(12)
+    g = STANDARD_GRAVITY * np.array([math.sin(a), 0.0, -math.cos(a)])
+    result = run_leg(piece, piece.positions, g, TINY)
+    assert result.stopped and not result.capped
+    assert result.travelled < LENGTH
+    assert TINY.stop_min_time <= result.duration < TINY.max_leg_time
+    # at rest: the centre of mass moves no faster than the rms speed sqrt(2 KE / m)
+    assert abs(result.end_speed) <= math.sqrt(2 * TINY.stop_kinetic_energy)
 
 
 SPEC = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.2, rocks=2,
@@ -230,3 +248,29 @@ def test_small_beads_sink_over_a_control_leg():
     assert before < 0.7
     assert after - before > 0.2
     assert Protocol().rock_angle == pytest.approx(math.radians(30))
+
+
+def test_rock_angle_sets_each_legs_gravity_and_is_recorded(tmp_path, capsys):
+    """--rock-deg reaches the legs: streamwise gravity g sin(theta), reversing every leg, and
+    twin.toml records it (experiment.rock_deg and protocol.rock_angle)."""
+    import tomllib
+
+    spec = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.2, rocks=2,
+                          rock_deg=24)
+    plan = legs("rock_rotate", 2, spec.protocol("rock_rotate"))
+    g = STANDARD_GRAVITY
+    assert [leg["gravity"][0] for leg in plan] == pytest.approx(
+        [g * math.sin(math.radians(24)), -g * math.sin(math.radians(24))], rel=1e-12)
+    assert [leg["tilt"] for leg in plan] == pytest.approx([math.radians(24),
+                                                          -math.radians(24)], rel=1e-12)
+    args = ["--small-mm", "2", "--large-mm", "3", "--height-cm", "1.2", "--rocks", "1",
+            "--seed", "3", "--fidelity", "periodic", "--slice-cm", "1", "--no-progress",
+            "--length-cm", "3", "--rock-deg", "24"]
+    assert main(["experiment", *args, "--out", str(tmp_path / "e")]) == 0
+    assert "at 24 deg" in capsys.readouterr().err
+    toml = tomllib.loads((tmp_path / "e" / "twin.toml").read_text())
+    assert toml["experiment"]["rock_deg"] == 24.0
+    assert toml["protocol"]["rock_angle"] == pytest.approx(math.radians(24), rel=1e-15)
+    truth = pd.read_csv(tmp_path / "e" / "truth.csv")
+    # from rest at most free fall down a 24 degree slope: U_bar <= g sin(24) t / 2
+    assert np.all(truth.mean_speed <= 0.5 * g * math.sin(math.radians(24)) * truth.leg_time)

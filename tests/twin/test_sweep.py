@@ -98,3 +98,13 @@ def test_tube_rung_sweep_of_one_short_tube(tmp_path):
     again = run_sweep(specs, tmp_path / "s", tube_config=TubeConfig(youngs_modulus=3e6,
                                                                      threads=1))
     pd.testing.assert_frame_equal(again, summary)  # finished: skipped
+
+
+def test_sweep_specs_carry_the_rock_angle(tmp_path):
+    specs = sweep_specs(pairs=[(3.0, 5.0)], lengths_cm=[46, 130], fidelity="periodic",
+                        rock_deg=24)
+    assert [s.rock_deg for s in specs] == [24, 24]
+    assert [s.name for s in specs] == ["d3-5_L46_H1.8_rock24", "d3-5_L130_H1.8_rock24"]
+    assert main(["sweep", "--size-ratios", "3/5", "--lengths-cm", "46", "--rock-deg", "24",
+                 "--no-progress", "--out", str(tmp_path / "s")]) == 1  # continuum: an error
+    assert not (tmp_path / "s").exists()

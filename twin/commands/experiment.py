@@ -25,6 +25,9 @@ def add_parser(subparsers):
                         default="continuum",
                         help="model rung (continuum)")
     parser.add_argument("--seed", type=int, default=1, help="seed of every random thing (1)")
+    parser.add_argument("--rock-deg", type=float, default=30.0,
+                        help="DEM rungs: rock angle of the protocol [deg] (30, the paper's; "
+                        "in (0, 60)); the continuum rung's legs do not depend on it")
     parser.add_argument("--photographs", action="store_true",
                         help="also render photographs (wall layers following the model's "
                         "profiles) into rock_rotate/ and control/")
@@ -55,20 +58,21 @@ def add_parser(subparsers):
 def run(args) -> int:
     import sys
 
-    from ..experiments import (ExperimentSpec, TubeConfig, require_fidelity, tube_experiment,
-                               write_continuum_experiment)
+    from ..experiments import (ExperimentSpec, TubeConfig, require_fidelity, require_rock_angle,
+                               tube_experiment, write_continuum_experiment)
     from ..periodic import PeriodicConfig, periodic_experiment
     from ..render import Camera
     from ..sweep import CONTINUUM_ROCKS
     from ..units import CM
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
+    require_rock_angle(args.fidelity, args.rock_deg)
     rocks = args.rocks if args.rocks is not None else (
         CONTINUUM_ROCKS if args.fidelity == "continuum" else 12)
     spec = ExperimentSpec(small_mm=args.small_mm, large_mm=args.large_mm,
                           length_cm=args.length_cm, height_cm=args.height_cm,
                           concentration=args.concentration, rocks=rocks,
-                          fidelity=args.fidelity, seed=args.seed)
+                          fidelity=args.fidelity, seed=args.seed, rock_deg=args.rock_deg)
     photographs = args.photographs or args.fidelity != "continuum"
     camera = Camera(px_per_mm=args.px_per_mm, jpeg_quality=args.jpeg_quality,
                     noise_sigma=args.noise, tilt_in_image=args.tilt_in_image,
@@ -103,6 +107,7 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    print(f"{args.out}: {spec.name}, {args.fidelity} rung, {rocks} rocks per trial -> "
+    print(f"{args.out}: {spec.name}, {args.fidelity} rung, {rocks} rocks per trial at "
+          f"{spec.rock_deg:g} deg -> "
           f"verdict {verdict['verdict']}", file=sys.stderr)
     return 0

@@ -25,6 +25,9 @@ def add_parser(subparsers):
                         "slice, minutes per run; tube runs it in the whole tube, hours per "
                         "long tube)")
     parser.add_argument("--seed", type=int, default=1, help="seed (1)")
+    parser.add_argument("--rock-deg", type=float, default=30.0,
+                        help="DEM rungs: rock angle of the protocol [deg] (30, the paper's; "
+                        "in (0, 60)); the continuum rung's legs do not depend on it")
     parser.add_argument("--out", required=True, help="sweep folder (runs/ and summary.csv)")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes for the per-run work (1)")
@@ -46,17 +49,18 @@ def run(args) -> int:
     import sys
     import time
 
-    from ..experiments import require_fidelity
+    from ..experiments import require_fidelity, require_rock_angle
     from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
                          sweep_specs)
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
+    require_rock_angle(args.fidelity, args.rock_deg)
     pairs = (TABLE_ONE_PAIRS if args.size_ratios is None
              else parse_size_ratios(args.size_ratios, large_mm=args.large_mm))
     lengths = TABLE_ONE_LENGTHS_CM if args.lengths_cm is None else args.lengths_cm
     specs = sweep_specs(pairs, lengths, height_cm=args.height_cm,
                         concentration=args.concentration, rocks=args.rocks,
-                        fidelity=args.fidelity, seed=args.seed)
+                        fidelity=args.fidelity, seed=args.seed, rock_deg=args.rock_deg)
     start = time.perf_counter()
     bar = None
     if not args.no_progress:
