@@ -21,9 +21,16 @@ One leg per rock of :mod:`twin.protocol`: gravity is the protocol's vector at th
 ``g = |g| (sin a, cos a sin psi, -cos a cos psi)``; between legs the streamwise component reverses
 (right- then left-leaning), and in the rock_rotate trial the 180 degree turn maps
 ``(g_y, g_z) -> (-g_y, -g_z)``. The material behaves like a solid during the experiment's turn
-(the paper's premise), so the turn is applied to the bed as the same rigid rotation about the
-tube axis, ``(y, z) -> (-y, -z)``: the bed then lies on the other screen cloth, turned over,
-instead of falling through the empty half of the tube. After its flow time a leg's bed comes to
+(the paper's premise): it turns with the tube, so in the tube's frame it does not move while
+gravity turns. Gravity then points away from the screen cloth the bed lies on: the bed falls
+across the empty part of the tube (a few mm at the default ``fill``) onto the other screen
+cloth and lands there with its former free surface down -- the inversion the protocol is for
+(:func:`land`: ``land_time`` under the next leg's gravity less its streamwise component, the
+slab falling as a whole). Rotating the bed with gravity instead, ``(y, z) -> (-y, -z)`` of
+positions and gravity together, would be a rigid rotation of the whole system, i.e. no change
+relative to gravity: rock_rotate would be the control trial seen in a mirror (the first
+version of this rung did that; its rock_rotate trial sieved like the control at every length
+and angle). After its flow time a leg's bed comes to
 rest (velocities zeroed, then ``rest_time`` under the leg's gravity less its streamwise
 component, which packs the dilated flowing layer as the stopped flow of the experiment is
 packed); it is photographed then, and the next leg starts from it at rest, in a fresh engine run
@@ -68,7 +75,7 @@ from .errors import SimulationError
 from .errors import check as _check
 
 __all__ = ["PeriodicConfig", "PeriodicSlice", "LegResult", "build_slice", "legs",
-           "run_leg", "run_trial", "tile", "periodic_experiment", "near_base_fraction"]
+           "run_leg", "run_trial", "land", "tile", "periodic_experiment", "near_base_fraction"]
 
 
 
@@ -109,6 +116,9 @@ class PeriodicConfig:
         flagged ``stopped``, before the bed has travelled L.
     stop_min_time : float
         Do not test for a stopped bed before this long into the leg [s] (it starts at rest).
+    land_time : float
+        After a turn, the bed falls across the tube onto the other screen cloth for this long
+        before the leg starts [s] (a 4 mm fall takes 30 ms at |g|; the rest damps the landing).
     rest_time : float
         After a leg, the bed comes to rest: velocities zeroed, then this long under the leg's
         gravity without its streamwise component, so that it is photographed packed and at
@@ -129,10 +139,11 @@ class PeriodicConfig:
     rest_time: float = 0.05
     stop_kinetic_energy: float = 1e-6
     stop_min_time: float = 0.2
+    land_time: float = 0.1
 
     def __post_init__(self):
         for name in ("slice_length", "youngs_modulus", "settle_time", "sample_interval",
-                     "max_leg_time", "max_speed", "stop_kinetic_energy"):
+                     "max_leg_time", "max_speed", "stop_kinetic_energy", "land_time"):
             value = getattr(self, name)
             _check(name, value, isinstance(value, (int, float)) and math.isfinite(value)
                    and value > 0, "a number > 0")
@@ -391,11 +402,21 @@ def legs(trial: str, rocks: int, protocol=None) -> list[dict]:
     return out
 
 
-def turn_over(positions) -> np.ndarray:
-    """The rigid 180 degree turn about the tube axis: (x, y, z) -> (x, -y, -z) (new array)."""
-    out = np.array(positions, dtype=float)
-    out[:, 1:] *= -1.0
-    return out
+def land(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) -> np.ndarray:
+    """The bed after a turn: it turned with the tube (unchanged in the tube frame), falls
+    across the tube under ``gravity`` less its streamwise component for ``land_time`` and lands
+    on the other screen cloth, its former free surface down. Returns the positions at rest
+    (velocities dropped); raises SimulationError if the bed has not crossed the tube's axis."""
+    gravity = np.asarray(gravity, float)
+    sim = piece.simulation(positions, (0.0, gravity[1], gravity[2]))
+    sim.run(int(math.ceil(config.land_time / piece.integration.dt)))
+    before = float(np.mean(np.asarray(positions)[:, 2]))
+    after = float(np.mean(sim.positions[:, 2]))
+    if np.sign(after) != np.sign(gravity[2]) or np.sign(before) == np.sign(gravity[2]):
+        raise SimulationError(f"periodic turn: the bed did not fall onto the other screen cloth "
+                              f"in land_time = {config.land_time:g} s (mean z {before:.4g} -> "
+                              f"{after:.4g} m, g_z = {gravity[2]:.4g} m/s^2)")
+    return sim.positions
 
 
 def run_trial(piece: PeriodicSlice, trial: str, rocks: int, config: PeriodicConfig, *,
@@ -411,7 +432,7 @@ def run_trial(piece: PeriodicSlice, trial: str, rocks: int, config: PeriodicConf
     results = []
     for leg in plan[first:]:
         if leg["turned"]:
-            positions = turn_over(positions)
+            positions = land(piece, positions, leg["gravity"], config)
         result = run_leg(piece, positions, leg["gravity"], config)
         positions = result.positions
         results.append(result)

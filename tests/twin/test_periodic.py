@@ -11,8 +11,8 @@ from rockrotate.io.experiment import find_images
 from twin.cli import main
 from twin.errors import SimulationError
 from twin.experiments import ExperimentSpec
-from twin.periodic import (PeriodicConfig, build_slice, legs, near_base_fraction,
-                           periodic_experiment, run_leg, run_trial, tile, turn_over)
+from twin.periodic import (PeriodicConfig, build_slice, land, legs, near_base_fraction,
+                           periodic_experiment, run_leg, run_trial, tile)
 from twin.protocol import STANDARD_GRAVITY, Protocol
 from twin.render import Camera
 
@@ -66,15 +66,23 @@ def test_legs_flip_gravity_per_trial():
     assert [leg["facing_wall"] for leg in control] == [-1] * 3
 
 
-def test_turn_over_is_the_rigid_half_turn_about_x(piece):
+def test_the_turn_inverts_the_bed_relative_to_gravity(piece):
+    """After the turn the bed falls onto the other screen cloth as a slab: the beads that were
+    nearest the floor are now nearest the free surface (heights measured along gravity), the
+    bed keeps its beads and lies against the far wall."""
+    leg = legs("rock_rotate", 2)[1]
+    assert leg["turned"] and leg["gravity"][2] > 0
     x = piece.positions
     before = x.copy()
-    y = turn_over(x)
+    landed = land(piece, x, leg["gravity"], TINY)
     assert np.array_equal(x, before)  # input untouched
-    assert np.array_equal(y[:, 0], x[:, 0]) and np.array_equal(y[:, 1:], -x[:, 1:])
-    d0 = np.linalg.norm(x[:, None] - x[None], axis=-1)
-    d1 = np.linalg.norm(y[:, None] - y[None], axis=-1)
-    assert np.allclose(d0, d1, atol=1e-15)
+    height_before = x[:, 2] + 0.5 * SIDE  # above the floor z = -side/2 (g_z < 0)
+    height_after = 0.5 * SIDE - landed[:, 2]  # above the floor z = +side/2 (g_z > 0)
+    assert np.all(height_after >= piece.radii - 1e-4)  # none through the wall
+    low = height_before < np.median(height_before)
+    # a rigid slab's order reverses exactly; landing jostles it by about a bead
+    assert np.median(height_after[low]) > np.median(height_after[~low]) + 0.0015
+    assert np.corrcoef(height_before, height_after)[0, 1] < -0.8
 
 
 @pytest.fixture(scope="module")
