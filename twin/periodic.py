@@ -25,8 +25,9 @@ One leg per rock of :mod:`twin.protocol`: gravity is the protocol's vector at th
 gravity turns. Gravity then points away from the screen cloth the bed lies on: the bed falls
 across the empty part of the tube (a few mm at the default ``fill``) onto the other screen
 cloth and lands there with its former free surface down -- the inversion the protocol is for
-(:func:`land`: ``land_time`` under the next leg's gravity less its streamwise component, the
-slab falling as a whole). Rotating the bed with gravity instead, ``(y, z) -> (-y, -z)`` of
+(:func:`land`: the bed is moved across as a slab, since wedged between the side walls it would
+crumble rather than fall, then settles for ``land_time`` under the next leg's gravity less its
+streamwise component). Rotating the bed with gravity instead, ``(y, z) -> (-y, -z)`` of
 positions and gravity together, would be a rigid rotation of the whole system, i.e. no change
 relative to gravity: rock_rotate would be the control trial seen in a mirror (the first
 version of this rung did that; its rock_rotate trial sieved like the control at every length
@@ -117,8 +118,8 @@ class PeriodicConfig:
     stop_min_time : float
         Do not test for a stopped bed before this long into the leg [s] (it starts at rest).
     land_time : float
-        After a turn, the bed falls across the tube onto the other screen cloth for this long
-        before the leg starts [s] (a 4 mm fall takes 30 ms at |g|; the rest damps the landing).
+        After a turn, the bed, moved across the tube onto the other screen cloth, settles there
+        for this long before the leg starts [s].
     rest_time : float
         After a leg, the bed comes to rest: velocities zeroed, then this long under the leg's
         gravity without its streamwise component, so that it is photographed packed and at
@@ -403,19 +404,23 @@ def legs(trial: str, rocks: int, protocol=None) -> list[dict]:
 
 
 def land(piece: PeriodicSlice, positions, gravity, config: PeriodicConfig) -> np.ndarray:
-    """The bed after a turn: it turned with the tube (unchanged in the tube frame), falls
-    across the tube under ``gravity`` less its streamwise component for ``land_time`` and lands
-    on the other screen cloth, its former free surface down. Returns the positions at rest
-    (velocities dropped); raises SimulationError if the bed has not crossed the tube's axis."""
+    """The bed after a turn, landed on the other screen cloth with its former free surface down.
+
+    The bed turned with the tube, so in the tube frame it has not moved while gravity turned:
+    it lies against the wall gravity now points away from. It is moved across the tube as a
+    slab, along z until its highest bead touches the other screen cloth (a free bed would fall
+    so, but wedged between the side walls it crumbles instead), then settles there for
+    ``land_time`` under ``gravity`` less its streamwise component. Returns the positions at
+    rest (new array; velocities dropped).
+    """
     gravity = np.asarray(gravity, float)
-    sim = piece.simulation(positions, (0.0, gravity[1], gravity[2]))
+    _check("gravity z component", gravity[2], gravity[2] != 0.0, "non-zero (a bed to land)")
+    down = 1.0 if gravity[2] > 0 else -1.0  # the floor after the turn is z = down * side / 2
+    moved = np.array(positions, dtype=float)
+    gap = 0.5 * piece.tube.side - down * moved[:, 2] - piece.radii
+    moved[:, 2] += down * float(gap.min())
+    sim = piece.simulation(moved, (0.0, gravity[1], gravity[2]))
     sim.run(int(math.ceil(config.land_time / piece.integration.dt)))
-    before = float(np.mean(np.asarray(positions)[:, 2]))
-    after = float(np.mean(sim.positions[:, 2]))
-    if np.sign(after) != np.sign(gravity[2]) or np.sign(before) == np.sign(gravity[2]):
-        raise SimulationError(f"periodic turn: the bed did not fall onto the other screen cloth "
-                              f"in land_time = {config.land_time:g} s (mean z {before:.4g} -> "
-                              f"{after:.4g} m, g_z = {gravity[2]:.4g} m/s^2)")
     return sim.positions
 
 

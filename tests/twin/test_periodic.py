@@ -67,7 +67,7 @@ def test_legs_flip_gravity_per_trial():
 
 
 def test_the_turn_inverts_the_bed_relative_to_gravity(piece):
-    """After the turn the bed falls onto the other screen cloth as a slab: the beads that were
+    """After the turn the bed lands on the other screen cloth as a slab: the beads that were
     nearest the floor are now nearest the free surface (heights measured along gravity), the
     bed keeps its beads and lies against the far wall."""
     leg = legs("rock_rotate", 2)[1]
