@@ -418,7 +418,13 @@ class ExperimentSpec:
         return out
 
     def to_dict(self) -> dict:
-        return {name: getattr(self, name) for name in self.__slots__}
+        """The fields (``ExperimentSpec(**spec.to_dict())`` rebuilds the spec). ``rock_deg``
+        only when it is not the paper's 30 degrees: twin.toml's ``[protocol] rock_angle``
+        always records the angle, and folders written before the option stay valid."""
+        out = {name: getattr(self, name) for name in self.__slots__}
+        if self.rock_deg == DEFAULT_ROCK_DEG:
+            del out["rock_deg"]
+        return out
 
 
 def require_fidelity(fidelity: str, *, available=("continuum",)) -> None:

@@ -207,6 +207,11 @@ def test_rock_angle_is_validated_named_and_sets_the_protocol():
     assert protocol.rock_angle == pytest.approx(24 * DEG, rel=1e-15)
     assert protocol.trial == "control" and protocol.rocks == spec.rocks
     assert protocol_parameters(spec)["rock_angle"] == pytest.approx(24 * DEG, rel=1e-15)
+    assert ExperimentSpec(**spec.to_dict()) == spec
+    default = ExperimentSpec(small_mm=3, large_mm=5, length_cm=46)
+    assert "rock_deg" not in default.to_dict()  # twin.toml as before the option
+    assert ExperimentSpec(**default.to_dict()) == default
+    assert protocol_parameters(default)["rock_angle"] == pytest.approx(30 * DEG, rel=1e-15)
     for bad in (0.0, 60.0, -5.0, float("nan")):
         with pytest.raises(SimulationError, match=r"^rock_deg must be in \(0, 60\) degrees"):
             ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rock_deg=bad)
