@@ -282,3 +282,11 @@ def test_rock_angle_sets_each_legs_gravity_and_is_recorded(tmp_path, capsys):
     truth = pd.read_csv(tmp_path / "e" / "truth.csv")
     # from rest at most free fall down a 24 degree slope: U_bar <= g sin(24) t / 2
     assert np.all(truth.mean_speed <= 0.5 * g * math.sin(math.radians(24)) * truth.leg_time)
+    sweep = ["--size-ratios", "2/3", "--lengths-cm", "3", "--height-cm", "1.2", "--rocks",
+             "1", "--seed", "3", "--fidelity", "periodic", "--slice-cm", "1", "--no-progress",
+             "--rock-deg", "24"]
+    assert main(["sweep", *sweep, "--out", str(tmp_path / "s")]) == 0
+    run = tmp_path / "s" / "runs" / "d2-3_L3_H1.2_rock24"
+    assert tomllib.loads((run / "twin.toml").read_text())["experiment"]["rock_deg"] == 24.0
+    # the same run as the experiment's: same seed, same angle, same truth
+    pd.testing.assert_frame_equal(pd.read_csv(run / "truth.csv"), truth)
