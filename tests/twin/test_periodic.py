@@ -11,8 +11,8 @@ from rockrotate.io.experiment import find_images
 from twin.cli import main
 from twin.errors import SimulationError
 from twin.experiments import ExperimentSpec
-from twin.periodic import (PeriodicConfig, build_slice, legs, near_base_fraction,
-                           periodic_experiment, run_leg, run_trial, tile, turn_over)
+from twin.periodic import (PeriodicConfig, build_slice, land, legs, near_base_fraction,
+                           periodic_experiment, run_leg, run_trial, tile)
 from twin.protocol import STANDARD_GRAVITY, Protocol
 from twin.render import Camera
 
@@ -66,15 +66,23 @@ def test_legs_flip_gravity_per_trial():
     assert [leg["facing_wall"] for leg in control] == [-1] * 3
 
 
-def test_turn_over_is_the_rigid_half_turn_about_x(piece):
+def test_the_turn_inverts_the_bed_relative_to_gravity(piece):
+    """After the turn the bed lands on the other screen cloth as a slab: the beads that were
+    nearest the floor are now nearest the free surface (heights measured along gravity), the
+    bed keeps its beads and lies against the far wall."""
+    leg = legs("rock_rotate", 2)[1]
+    assert leg["turned"] and leg["gravity"][2] > 0
     x = piece.positions
     before = x.copy()
-    y = turn_over(x)
+    landed = land(piece, x, leg["gravity"], TINY)
     assert np.array_equal(x, before)  # input untouched
-    assert np.array_equal(y[:, 0], x[:, 0]) and np.array_equal(y[:, 1:], -x[:, 1:])
-    d0 = np.linalg.norm(x[:, None] - x[None], axis=-1)
-    d1 = np.linalg.norm(y[:, None] - y[None], axis=-1)
-    assert np.allclose(d0, d1, atol=1e-15)
+    height_before = x[:, 2] + 0.5 * SIDE  # above the floor z = -side/2 (g_z < 0)
+    height_after = 0.5 * SIDE - landed[:, 2]  # above the floor z = +side/2 (g_z > 0)
+    assert np.all(height_after >= piece.radii - 1e-4)  # none through the wall
+    low = height_before < np.median(height_before)
+    # a rigid slab's order reverses exactly; landing jostles it by about a bead
+    assert np.median(height_after[low]) > np.median(height_after[~low]) + 0.0015
+    assert np.corrcoef(height_before, height_after)[0, 1] < -0.8
 
 
 @pytest.fixture(scope="module")
@@ -151,6 +159,24 @@ def test_config_validation():
         PeriodicConfig(youngs_modulus=float("nan"))
     with pytest.raises(SimulationError, match="periodic box length along x"):
         tiny_slice(config=replace(TINY, slice_length=0.005))
+    with pytest.raises(SimulationError, match=r"stop_min_time must be in \[0, max_leg_time\]"):
+        PeriodicConfig(stop_min_time=100.0)
+    with pytest.raises(SimulationError, match="stop_kinetic_energy must be a number > 0"):
+        PeriodicConfig(stop_kinetic_energy=0.0)
+
+
+def test_a_bed_below_its_repose_angle_stops_and_ends_the_leg(piece):
+    """At 12 degrees (tan 12 = 0.21, below the beads' friction 0.3) the bed shifts as the
+    slope is applied and comes to rest: the leg ends then (stopped, short of L), not at the
+    cap, and the bed at rest meets the settle criterion."""
+    a = math.radians(12)
+    g = STANDARD_GRAVITY * np.array([math.sin(a), 0.0, -math.cos(a)])
+    result = run_leg(piece, piece.positions, g, TINY)
+    assert result.stopped and not result.capped
+    assert result.travelled < LENGTH
+    assert TINY.stop_min_time <= result.duration < TINY.max_leg_time
+    # at rest: the centre of mass moves no faster than the rms speed sqrt(2 KE / m)
+    assert abs(result.end_speed) <= math.sqrt(2 * TINY.stop_kinetic_energy)
 
 
 SPEC = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.2, rocks=2,
@@ -230,3 +256,37 @@ def test_small_beads_sink_over_a_control_leg():
     assert before < 0.7
     assert after - before > 0.2
     assert Protocol().rock_angle == pytest.approx(math.radians(30))
+
+
+def test_rock_angle_sets_each_legs_gravity_and_is_recorded(tmp_path, capsys):
+    """--rock-deg reaches the legs: streamwise gravity g sin(theta), reversing every leg, and
+    twin.toml records it (experiment.rock_deg and protocol.rock_angle)."""
+    import tomllib
+
+    spec = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.2, rocks=2,
+                          rock_deg=24)
+    plan = legs("rock_rotate", 2, spec.protocol("rock_rotate"))
+    g = STANDARD_GRAVITY
+    assert [leg["gravity"][0] for leg in plan] == pytest.approx(
+        [g * math.sin(math.radians(24)), -g * math.sin(math.radians(24))], rel=1e-12)
+    assert [leg["tilt"] for leg in plan] == pytest.approx([math.radians(24),
+                                                          -math.radians(24)], rel=1e-12)
+    args = ["--small-mm", "2", "--large-mm", "3", "--height-cm", "1.2", "--rocks", "1",
+            "--seed", "3", "--fidelity", "periodic", "--slice-cm", "1", "--no-progress",
+            "--length-cm", "3", "--rock-deg", "24"]
+    assert main(["experiment", *args, "--out", str(tmp_path / "e")]) == 0
+    assert "at 24 deg" in capsys.readouterr().err
+    toml = tomllib.loads((tmp_path / "e" / "twin.toml").read_text())
+    assert toml["experiment"]["rock_deg"] == 24.0
+    assert toml["protocol"]["rock_angle"] == pytest.approx(math.radians(24), rel=1e-15)
+    truth = pd.read_csv(tmp_path / "e" / "truth.csv")
+    # from rest at most free fall down a 24 degree slope: U_bar <= g sin(24) t / 2
+    assert np.all(truth.mean_speed <= 0.5 * g * math.sin(math.radians(24)) * truth.leg_time)
+    sweep = ["--size-ratios", "2/3", "--lengths-cm", "3", "--height-cm", "1.2", "--rocks",
+             "1", "--seed", "3", "--fidelity", "periodic", "--slice-cm", "1", "--no-progress",
+             "--rock-deg", "24"]
+    assert main(["sweep", *sweep, "--out", str(tmp_path / "s")]) == 0
+    run = tmp_path / "s" / "runs" / "d2-3_L3_H1.2_rock24"
+    assert tomllib.loads((run / "twin.toml").read_text())["experiment"]["rock_deg"] == 24.0
+    # the same run as the experiment's: same seed, same angle, same truth
+    pd.testing.assert_frame_equal(pd.read_csv(run / "truth.csv"), truth)
