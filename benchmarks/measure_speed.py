@@ -3,7 +3,8 @@
 Paints a 3872 x 2592 photograph of a tube (the paper's Nikon D200 frame; the tube fills most
 of it) with ``rockrotate.painter``, writes it as a JPEG of quality 90 to a temporary folder,
 then times, in the same run, ``cv2.imread`` of the file and ``measure_image(path)`` (best of
-``--repeats``; painting and writing stay outside the timing). The ratio of the two is the
+``--repeats``, and ``--repeats`` back-to-back pairs, whose ratios share the machine's momentary
+speed; painting and writing stay outside the timing). The ratio of the two is the
 figure of merit (issue 2: <= 1.5x the decode time, aim 1.25x). It then analyses the same
 file at ``scale`` 1, 1/2 and 1/4 and prints time and |dI_s| against the painter's exact truth
 side by side, so a user can choose.
@@ -26,6 +27,19 @@ from pathlib import Path
 
 WIDTH, HEIGHT, MARGIN = 3872, 2592, 80
 SCALES = (1.0, 0.5, 0.25)
+
+
+def paired_ratios(first, second, repeats: int) -> list[float]:
+    """``second`` over ``first`` wall time, each pair timed back to back [-] (the machine's
+    speed drifts between minutes; a pair shares it)."""
+    ratios = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        first()
+        middle = time.perf_counter()
+        second()
+        ratios.append((time.perf_counter() - middle) / (middle - start))
+    return ratios
 
 
 def best_time(call, repeats: int) -> tuple[float, object]:
@@ -87,6 +101,8 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                 fraction_a=result.fraction_a,
                 error_fraction_a=abs(result.fraction_a - truth.fraction_a),
                 cells_used=int(result.cells_used), error=None))
+        pairs = paired_ratios(lambda: cv2.imread(str(path), cv2.IMREAD_COLOR),
+                              lambda: measure_image(path, grid=grid), repeats)
     full = rows[0]
     return dict(image=dict(width=WIDTH, height=HEIGHT, jpeg_quality=jpeg_quality,
                            file_bytes=size, beads=painted.params["n_beads"], seed=seed,
@@ -95,6 +111,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                            fraction_a=truth.fraction_a, cells_used=truth.cells_used),
                 paint_seconds=paint_s, imread_seconds=imread_s, array_seconds=array_s,
                 measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
+                paired_ratio_median=float(np.median(pairs)), paired_ratio_min=min(pairs),
                 target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows,
                 load_average=[load_before, os.getloadavg()[0]])
 
@@ -118,6 +135,9 @@ def format_report(figures: dict) -> str:
          f"{figures['ratio']:.2f}x  (target <= {figures['target_ratio']:.2f}x, aim "
          f"{figures['aim_ratio']:.2f}x)") if figures["ratio"] is not None
         else "measure_image(path) failed",
+        (f"paired              ratio median {figures['paired_ratio_median']:.2f}x, best "
+         f"{figures['paired_ratio_min']:.2f}x (imread then measure_image, back to back, "
+         f"{figures['repeats']} pairs)"),
         (f"measure_image(rgb)  {figures['array_seconds'] * 1e3:8.1f} ms   (analysis alone, "
          "on the decoded array)") if figures["array_seconds"] is not None
         else "measure_image(rgb) failed",
