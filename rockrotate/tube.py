@@ -147,6 +147,7 @@ def tube_from_roi(roi, image_shape: tuple[int, ...]) -> TubeGeometry:
 
 # --------------------------------------------------------------------------- detection
 _COARSE_SIDE = 512      # strided copy's longer side [px]
+_COARSE_SHORT = 48      # strided copy's shorter side, at least [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
 _PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles [px]
@@ -179,7 +180,9 @@ def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise RockrotateError(f"{name}: expected an RGB image (H, W, 3), got shape {rgb.shape}")
     h, w = rgb.shape[:2]
-    step = max(1, int(math.ceil(max(h, w) / _COARSE_SIDE)))
+    # at most _COARSE_SIDE px along the longer side, at least _COARSE_SHORT across the shorter
+    # (a long tube's photograph: a few strided pixels across the tube are no texture)
+    step = max(1, min(int(math.ceil(max(h, w) / _COARSE_SIDE)), min(h, w) // _COARSE_SHORT))
     coarse = _coarse_rectangle(rgb, step, name)
     return _refine(rgb, coarse, search_px=4.0 * step + 8.0)
 

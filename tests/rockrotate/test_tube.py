@@ -46,6 +46,15 @@ def test_level_tube_found_to_a_pixel(paint):
     assert abs(tube.angle_deg) <= 0.1
 
 
+def test_long_thin_tube_found(paint):
+    # a 246 cm tube at ~3 px/mm: 7400 x 54 px; striding the longer side to 512 px alone would
+    # leave ~4 coarse pixels across the tube, no texture window fits
+    painted = paint(seed=2, pattern="mixed", length_px=7400, height_px=54, margin_px=40,
+                    small_radius_px=4.5, large_radius_px=7.5)
+    tube = find_tube(painted.image)
+    assert np.abs(tube.corners_xy - painted.corners_xy).max() <= 1.5
+
+
 @pytest.mark.parametrize("tilt", [30.0, -35.0])
 def test_tilted_tube_found_with_its_angle(paint, tilt):
     painted = paint(seed=1, pattern="segregated", tilt_deg=tilt, **TUBE)
