@@ -158,7 +158,7 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
 
 @njit(**JIT_PARALLEL)
 def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
-                  labels, label_col, brightness, context, pitch):
+                  labels, write_labels, brightness, context, pitch):
     """Classify every tube-frame pixel and count labels per (tube row, cell column).
 
     Parameters
@@ -188,13 +188,11 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         non-decreasing).
     row_counts : (n_rows, n_cell_cols, 2) int64, zeroed
         Output: pixels of A (``[..., 0]``) and B (``[..., 1]``) per tube row and cell column.
-    labels : (n_rows, n_label_cols) uint8
-        Output label image of the tube columns that ``label_col`` selects (0 outside the
-        image); any shape when none is.
-    label_col : (n_cols,) int64, or (0,) for no label image
-        Column of ``labels`` that tube column j is written to, or -1 (not written); the
-        written columns of a contiguous range of tube columns must be contiguous (the whole
-        tube: ``arange(n_cols)``; a few windows: their columns side by side).
+    labels : (n_rows, n_cols) uint8
+        Output label image of the tube (0 outside the image) when ``write_labels``; any shape
+        otherwise.
+    write_labels : bool
+        Write ``labels`` and ``brightness``.
     brightness : float32, the shape of ``labels``
         Output with the labels: illumination-corrected log brightness ``w - f`` (0 outside).
     context : (3,) int64
@@ -235,26 +233,20 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     o1, o2, o3 = offsets[0], offsets[1], offsets[2]
     ctx_label = context[0]
     runs = abs(ay) * RUN_MIN <= 1.0 and (1.0 - ax) * RUN_MIN <= 1.0
-    some_labels = label_col.shape[0] > 0
+    some_labels = write_labels
     j_step = 1 if some_labels or ctx_label > 0 else pitch
     j_first = off if j_step > 1 else 0
-    # a run ends at a cell's last column and where the written label columns start, stop
-    # or jump
+    # a run ends at a cell's last column
     ends = np.empty(n_cols, dtype=np.int64)
     if n_cols > 0:
         ends[n_cols - 1] = n_cols
     for j in range(n_cols - 2, -1, -1):
-        cut = col_cell[j + 1] != col_cell[j]
-        if some_labels:
-            a0 = label_col[j]
-            a1 = label_col[j + 1]
-            cut = cut or (a0 >= 0) != (a1 >= 0) or (a0 >= 0 and a1 != a0 + 1)
-        ends[j] = j + 1 if cut else ends[j + 1]
+        ends[j] = j + 1 if col_cell[j + 1] != col_cell[j] else ends[j + 1]
     n_blocks = min(n_rows, 64)
     outside = 0
     for blk in prange(n_blocks):
         shift = np.empty(n_cols, dtype=np.int64)
-        # scratch row for the context rule on the columns without a label image
+        # scratch row for the context rule without a label image
         lab_buf = np.empty(n_cols if ctx_label > 0 else 1, dtype=np.uint8)
         bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
         miss = 0
@@ -282,7 +274,7 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                 # floor() of a non-negative coordinate is its truncation; negative is outside
                 yf = by + j * ay
                 xf = bx + j * ax
-                dst = label_col[j] if some_labels else -1
+                dst = j if some_labels else -1
                 if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
                     if counted and j % pitch == off:
                         miss += 1

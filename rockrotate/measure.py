@@ -248,10 +248,7 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
     frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], axes[3], axes[2]])
     row_counts = np.zeros((tube.height_px, cols, 2), dtype=np.int64)
-    if labels:
-        label_col, shape = np.arange(tube.length_px, dtype=np.int64), tube.shape
-    else:
-        label_col, shape = np.zeros(0, dtype=np.int64), (1, 1)
+    shape = tube.shape if labels else (1, 1)
     out = np.zeros(shape, dtype=np.uint8)
     bright = np.zeros(shape, dtype=np.float32)
     context = np.zeros(3, dtype=np.int64)
@@ -261,7 +258,7 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
     status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
-                           row_cell, col_cell, row_counts, out, label_col, bright, context,
+                           row_cell, col_cell, row_counts, out, bool(labels), bright, context,
                            int(pitch))
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "

@@ -103,9 +103,8 @@ def _kernel(kernel, img, lut, tube, grid, context, write_labels, pitch=1):
     shape = tube.shape if write_labels else (1, 1)
     labels = np.zeros(shape, np.uint8)
     bright = np.zeros(shape, np.float32)
-    label_col = np.arange(tube.length_px) if write_labels else np.zeros(0, np.int64)
     outside = kernel(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(), offsets,
-                     row_cell, col_cell, counts, labels, label_col, bright,
+                     row_cell, col_cell, counts, labels, write_labels, bright,
                      np.asarray(context, np.int64), pitch)
     edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
     return labels, np.add.reduceat(counts, edges, axis=0), bright, outside
@@ -186,13 +185,13 @@ def test_wrong_lut_size_or_pitch_is_refused(scene):
     row_cell, col_cell = cell_index(tube.shape, (1, 1))
     status = classify_tube(img, packed, _frame(tube), POLY, np.zeros(10, np.int32), offsets,
                            row_cell, col_cell, np.zeros((60, 1, 2), np.int64),
-                           np.zeros((1, 1), np.uint8), np.zeros(0, np.int64),
+                           np.zeros((1, 1), np.uint8), False,
                            np.zeros((1, 1), np.float32),
                            np.zeros(3, np.int64), 1)
     assert status == -1
     status = classify_tube(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(),
                            offsets, row_cell, col_cell, np.zeros((60, 1, 2), np.int64),
-                           np.zeros((1, 1), np.uint8), np.zeros(0, np.int64),
+                           np.zeros((1, 1), np.uint8), False,
                            np.zeros((1, 1), np.float32), np.zeros(3, np.int64), 0)
     assert status == -1
 
@@ -222,34 +221,6 @@ def test_packed_fields_reproduce_the_float_log_coordinates():
     acc = packed[0][grey] + packed[1][grey] + packed[2][grey]
     assert np.all(((acc >> 2 * FIELD_BITS) & FIELD_MASK) + offsets[0] == -AXES[0] * AXES[1] * one)
     assert np.all(((acc >> FIELD_BITS) & FIELD_MASK) + offsets[1] == -AXES[0] * AXES[1] * one)
-
-
-@pytest.mark.parametrize("name", ["level, sub-pixel origin", "tilted 0.9 deg", "tilted 12 deg",
-                                  "partly outside"])
-def test_label_image_of_chosen_columns_is_those_columns_of_the_full_one(scene, name):
-    # the bead-size check's windows written by the counting pass: three column ranges (one
-    # across a cell edge, one at the tube's end) side by side, same labels, brightness and
-    # counts as the whole label image
-    img, lut = scene
-    tube = TUBES[name]
-    context = (2, 40 << FIX_BITS, 2)
-    want_labels, want_counts, want_bright, _ = _oracle(img, lut, tube, (3, 4), context)
-    n = tube.length_px
-    columns = np.r_[0:7, n // 4 - 5:n // 4 + 9, n - 11:n]
-    packed, offsets, _ = _packed_tables(8, AXES)
-    row_cell, col_cell = cell_index(tube.shape, (3, 4))
-    counts = np.zeros((tube.height_px, 4, 2), np.int64)
-    labels = np.zeros((tube.height_px, columns.size), np.uint8)
-    bright = np.zeros(labels.shape, np.float32)
-    label_col = np.full(n, -1, np.int64)
-    label_col[columns] = np.arange(columns.size)
-    classify_tube(img, packed, _frame(tube), POLY, lut.astype(np.int32).ravel(), offsets,
-                  row_cell, col_cell, counts, labels, label_col, bright,
-                  np.asarray(context, np.int64), 1)
-    edges = np.r_[0, np.flatnonzero(np.diff(row_cell)) + 1]
-    np.testing.assert_array_equal(np.add.reduceat(counts, edges, axis=0), want_counts)
-    np.testing.assert_array_equal(labels, want_labels[:, columns])
-    np.testing.assert_allclose(bright, want_bright[:, columns], rtol=1e-6, atol=1e-6)
 
 
 def test_label_areas_are_the_component_statistics_areas():
