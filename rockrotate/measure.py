@@ -29,7 +29,10 @@ __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
 
 SAMPLE_PIXELS = 8_000   # tube pixels drawn to fit the colour model [-]
 CONTEXT_PX = 3           # default probe distance of the dark-bead highlight rule [px]
-_SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones
+_SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the large ones,
+SIZE_WINDOW_PX = 80_000  # each about this many pixels [px]
+SIZE_WINDOW_MIN_WIDTH = 32   # and at least this many columns wide [px],
+SIZE_WIDEN = 4           # this many times wider if no colour shows 5 whole faces in one
 PITCH_PER_RADIUS = 3.0   # the counting lattice's pitch is at most the small beads' radius / 3
 MIN_CELL_POINTS = 20_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
@@ -326,7 +329,8 @@ def _lit_face_area(lab, k, w) -> tuple[float, int]:
     A bead is a shaded sphere: its lit face (pixels of its colour at least as bright as the
     colour's median, ``kernels.lit_face``) is one blob, separated from the neighbours' faces
     by their darker rims, so the blob area scales with the bead's cross-section whether or
-    not beads of one colour touch. ``w`` is the log brightness, smoothed against sensor noise.
+    not beads of one colour touch; faces cut by the window's sides are left out (they would
+    pull the median down). ``w`` is the log brightness, smoothed against sensor noise.
     """
     import cv2
 
@@ -339,6 +343,9 @@ def _lit_face_area(lab, k, w) -> tuple[float, int]:
     n, comp = cv2.connectedComponents(face, connectivity=4, ltype=cv2.CV_32S)
     areas = np.zeros(n, dtype=np.int64)
     label_areas(comp, areas)
+    # whole faces only: one cut by the window's first or last column is a part of a face
+    areas[comp[:, 0]] = 0
+    areas[comp[:, -1]] = 0
     areas = areas[1:]
     areas = np.sort(areas[areas >= 3])
     if areas.size == 0:
@@ -359,18 +366,23 @@ def _window_tasks(window) -> list[tuple[NDArray, int, NDArray]]:
     return [(lab, k, w) for k in (1, 2)]
 
 
-def _size_windows(tube: TubeGeometry) -> list[tuple[int, int]]:
-    """The bead-size check's tube windows: (first column, width), distinct, in order."""
-    width = min(tube.length_px, max(64, int(80_000 / max(tube.height_px, 1))))
+def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
+    """The bead-size check's tube windows: (first column, width), distinct, in order.
+
+    Each is the tube's full height and ``SIZE_WINDOW_PX`` pixels (at least
+    ``SIZE_WINDOW_MIN_WIDTH`` columns), ``widen`` times wider when beads are large.
+    """
+    width = max(SIZE_WINDOW_MIN_WIDTH, int(SIZE_WINDOW_PX / max(tube.height_px, 1)))
+    width = min(tube.length_px, widen * width)
     starts = np.linspace(0, tube.length_px - width, _SIZE_WINDOWS).round().astype(int)
     return [(int(start), width) for start in np.unique(starts)]
 
 
-def _classified_windows(model: ColourModel, prep: _Prepared) -> list:
+def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> list:
     """The size-check windows' (labels, brightness), each classified on its own."""
     tube = prep.tube
     windows = []
-    for start, width in _size_windows(tube):
+    for start, width in _size_windows(tube, widen):
         sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
@@ -378,6 +390,26 @@ def _classified_windows(model: ColourModel, prep: _Prepared) -> list:
                                            brightness=True, order=prep.order)
         windows.append((lab, w))
     return windows
+
+
+def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
+    """Per colour (1, 2): the (typical lit-face area [px], whole faces seen) of each
+    size-check window of one image that shows at least 5; the windows are widened
+    ``SIZE_WIDEN`` times (once) when no colour shows 5 whole faces in any window (beads as
+    large as the window is wide)."""
+    for widen in (1, SIZE_WIDEN):
+        wins = _classified_windows(model, prep, widen)
+        # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
+        # two threads, in window order
+        tasks = [task for win in wins for task in _window_tasks(win)]
+        areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
+        faces = {1: [], 2: []}
+        for k, (area, count) in zip((1, 2) * len(wins), areas):
+            if count >= 5:
+                faces[k].append((area, count))
+        if faces[1] or faces[2] or wins[0][0].shape[1] >= prep.tube.length_px:
+            break
+    return faces
 
 
 def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
@@ -391,14 +423,8 @@ def _size_check(model: ColourModel, prepared: list[_Prepared]
     (NaN when neither colour showed enough beads)."""
     faces = {1: [], 2: []}
     for prep in prepared:
-        wins = _classified_windows(model, prep)
-        # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
-        # two threads, in window order
-        tasks = [task for win in wins for task in _window_tasks(win)]
-        areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
-        for k, (area, count) in zip((1, 2) * len(wins), areas):
-            if count >= 5:
-                faces[k].append((area, count))
+        for k, found in _window_faces(model, prep).items():
+            faces[k].extend(found)
     typical = {}
     for k in (1, 2):
         if faces[k]:

@@ -212,3 +212,50 @@ def test_count_pitch_keeps_a_third_of_the_radius_and_enough_points_per_cell(radi
 def test_bad_count_pitch_is_refused(painted, bad):
     with pytest.raises(ValueError, match="count_pitch_px"):
         measure_image(painted.image, grid=GRID, count_pitch_px=bad)
+
+
+def _shaded_discs(centres, radius, shape):
+    """Label image (colour 1 discs) and log brightness (a sphere's shading) of discs."""
+    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    lab = np.zeros(shape, dtype=np.uint8)
+    w = np.full(shape, -3.0, dtype=np.float32)
+    for r0, c0 in centres:
+        d2 = ((rows - r0) ** 2 + (cols - c0) ** 2) / radius ** 2
+        inside = d2 < 1.0
+        lab[inside] = 1
+        w[inside] = np.log(0.2 + 0.8 * np.sqrt(1.0 - d2[inside]))
+    return lab, w
+
+
+def test_size_check_leaves_out_faces_cut_by_the_window_sides():
+    # a 32 px window, discs of radius 6 every 14 rows in three columns: whole ones at the
+    # centre, halves on both sides (as many as the whole ones, and half the area): the
+    # area-weighted median of all faces would be a half face; of whole faces, a whole one
+    from rockrotate.measure import _lit_face_area
+
+    radius, shape = 6.0, (600, 32)
+    whole = [(10 + 14 * k, 16) for k in range(40)]
+    cut = [(10 + 14 * k, c) for k in range(40) for c in (0, 31)]
+    lab_whole, w_whole = _shaded_discs(whole, radius, shape)
+    lab_all, w_all = _shaded_discs(whole + cut, radius, shape)
+    reference, n_whole = _lit_face_area(lab_whole, 1, w_whole)
+    area, n = _lit_face_area(lab_all, 1, w_all)
+    assert n_whole == n == 40
+    assert area == reference
+
+
+def test_size_check_widens_its_windows_for_beads_wider_than_them(paint):
+    # a tall tube (2600 px: 32 px windows) of beads 48 and 80 px across: no whole lit face
+    # fits a first window, so the windows widen and the small radius is still measured
+    # (lit-face estimate: within 15 % of the painted 24 px) and A is the small beads
+    from rockrotate.measure import _prepare, _size_check, _size_windows
+    from rockrotate.segment import fit_samples
+
+    painted = paint(seed=3, pattern="mixed", length_px=900, height_px=2600,
+                    small_radius_px=24.0, large_radius_px=40.0)
+    prep = _prepare(painted.image, roi=(80, 80, 980, 2680), scale=1.0)
+    assert _size_windows(prep.tube)[0][1] == 32
+    model, swapped, radius = _size_check(fit_samples([prep.sample], seed=0), [prep])
+    assert abs(radius - 24.0) <= 0.15 * 24.0
+    got = measure_image(painted.image, grid=(4, 4), roi=(80, 80, 980, 2680))
+    assert abs(got.fraction_a - painted.truth((4, 4)).fraction_a) <= 0.02
