@@ -33,8 +33,8 @@ _SIZE_WINDOWS = 3        # tube windows used to tell the small beads from the la
 SIZE_WINDOW_PX = 80_000  # each about this many pixels [px]
 SIZE_WINDOW_MIN_WIDTH = 32   # and at least this many columns wide [px],
 SIZE_WIDEN = 4           # this many times wider if no colour shows 5 whole faces in one
-PITCH_PER_RADIUS = 3.0   # the counting lattice's pitch is at most the small beads' radius / 3
-MIN_CELL_POINTS = 20_000  # and leaves a cell at least this many lattice points [-]
+PITCH_PER_RADIUS = 2.0   # the counting lattice's pitch is at most the small beads' radius / 2
+MIN_CELL_POINTS = 12_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
 
 
@@ -462,10 +462,12 @@ def count_pitch(radius_px: float, cell_px: float) -> int:
 
     A systematic point count estimates each cell's areas without bias; its error falls as
     the lattice gets finer against the beads and the cells. Two limits: the pitch is at most
-    r / ``PITCH_PER_RADIUS`` (a small bead's cross-section keeps pi 3^2 ~ 28 points or more),
+    r / ``PITCH_PER_RADIUS`` (a small bead's cross-section keeps pi 2^2 ~ 13 points or more),
     and a cell keeps ``MIN_CELL_POINTS`` points or more (the I_s error from the count goes
     as 1 / sqrt(points per cell): measured 2.8e-3 at 390 points - pitch 2 on a 700 x 180 px
-    tube in 4 x 20 cells - and <= 2e-4 at 28,000 - a camera frame -, so ~4e-4 at 20,000).
+    tube in 4 x 20 cells -, so ~5e-4 at 12,000). On the camera frame (3872 x 2592, small
+    beads 7 px, 4 x 20 cells of 12,400 points at pitch 3) pitch 3 moves I_s by <= 2e-4 and
+    the fraction of A by <= 1.1e-4 from counting every pixel (4 patterns).
     At most ``MAX_PITCH``; 1 (every pixel) when the bead size is unknown.
     """
     if not (radius_px > 0 and cell_px > 0):   # also NaN

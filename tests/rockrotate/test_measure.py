@@ -183,26 +183,26 @@ def test_counts_are_those_of_the_checked_model_on_the_lattice(paint, seed, patte
 
 def test_counting_lattice_changes_I_s_by_less_than_its_point_count_error(paint):
     # a systematic point count at the automatic pitch against counting every pixel, on a
-    # tube whose 1 x 4 cells are large enough for pitch 2 (160,000 px, 40,000 points each).
-    # A bead's lattice count errs by about sqrt(R) of its pi R^2 points (R = r / pitch = 3.5:
-    # ~5 %), independently between beads; ~2,500 beads of each colour move the fraction of A
-    # by ~0.5 x 5 % / sqrt(2500) ~ 5e-4 (1 sigma; 3 sigma 1.5e-3); I_s by less
+    # tube whose 1 x 4 cells are large enough for pitch 3 (160,000 px, 17,800 points each).
+    # A bead's lattice count errs by about sqrt(R) of its pi R^2 points (R = r / pitch = 2.3:
+    # ~9 %), independently between beads; ~2,500 beads of each colour move the fraction of A
+    # by ~0.5 x 9 % / sqrt(2500) ~ 9e-4 (1 sigma; 3 sigma 2.7e-3); I_s by less
     image = paint(seed=5, pattern="partial", length_px=1600, height_px=400).image
     auto = measure_image(image, grid=(1, 4))
     every = measure_image(image, grid=(1, 4), count_pitch_px=1)
-    assert auto.count_pitch == 2 and every.count_pitch == 1
-    assert abs(auto.intensity_of_segregation - every.intensity_of_segregation) <= 1e-3
-    assert abs(auto.fraction_a - every.fraction_a) <= 1.5e-3
+    assert auto.count_pitch == 3 and every.count_pitch == 1
+    assert abs(auto.intensity_of_segregation - every.intensity_of_segregation) <= 2.7e-3
+    assert abs(auto.fraction_a - every.fraction_a) <= 2.7e-3
     # its default 4 x 20 cells (8,000 px) are too small for a lattice
     assert measure_image(image, grid=GRID).count_pitch == 1
 
 
 @pytest.mark.parametrize("radius, cell_px, pitch", [
-    (float("nan"), 1e6, 1), (0.0, 1e6, 1), (7.0, 0.0, 1), (2.9, 1e6, 1), (3.5, 1e6, 1),
-    (6.0, 1e6, 2), (7.4, 1e6, 2), (9.0, 1e6, 3), (12.5, 1e6, 4), (40.0, 1e6, 4),
-    (40.0, 79_999, 1), (40.0, 80_000, 2), (40.0, 180_000, 3), (7.0, 113_000, 2)])
-def test_count_pitch_keeps_a_third_of_the_radius_and_enough_points_per_cell(radius, cell_px,
-                                                                            pitch):
+    (float("nan"), 1e6, 1), (0.0, 1e6, 1), (7.0, 0.0, 1), (2.9, 1e6, 1), (3.9, 1e6, 1),
+    (4.0, 1e6, 2), (6.0, 1e6, 3), (7.4, 1e6, 3), (8.0, 1e6, 4), (40.0, 1e6, 4),
+    (40.0, 47_999, 1), (40.0, 48_000, 2), (40.0, 108_000, 3), (40.0, 192_000, 4),
+    (7.0, 113_000, 3)])
+def test_count_pitch_keeps_half_the_radius_and_enough_points_per_cell(radius, cell_px, pitch):
     from rockrotate.measure import count_pitch
 
     assert count_pitch(radius, cell_px) == pitch
