@@ -322,9 +322,9 @@ def _packed_tables(bits: int, axes: tuple, order: str = "rgb"):
     return packed, offsets, w_scale * one
 
 
-def _lit_face_area(lab, k, w) -> tuple[float, int]:
+def _lit_face_area(lab, k, w) -> tuple[float, int, int]:
     """Median area [px] of the lit faces of the beads of colour ``k`` in the label image
-    ``lab``, and how many were seen.
+    ``lab``, how many whole faces were seen, and the colour's pixels.
 
     A bead is a shaded sphere: its lit face (pixels of its colour at least as bright as the
     colour's median, ``kernels.lit_face``) is one blob, separated from the neighbours' faces
@@ -337,8 +337,9 @@ def _lit_face_area(lab, k, w) -> tuple[float, int]:
     from .kernels import label_areas, lit_face
 
     face = np.empty(lab.shape, dtype=np.uint8)
-    if lit_face(lab, k, w, face) < 20:
-        return float("nan"), 0
+    pixels = lit_face(lab, k, w, face)
+    if pixels < 20:
+        return float("nan"), 0, pixels
     # component areas by counting labels (a third of the time of the statistics call)
     n, comp = cv2.connectedComponents(face, connectivity=4, ltype=cv2.CV_32S)
     areas = np.zeros(n, dtype=np.int64)
@@ -349,11 +350,12 @@ def _lit_face_area(lab, k, w) -> tuple[float, int]:
     areas = areas[1:]
     areas = np.sort(areas[areas >= 3])
     if areas.size == 0:
-        return float("nan"), 0
+        return float("nan"), 0, pixels
     # area-weighted median: a large dark bead's lit face comes with thin rim fragments (a light
     # neighbour's blur) that outnumber the faces and pull the plain median down
     cumulative = np.cumsum(areas)
-    return float(areas[np.searchsorted(cumulative, 0.5 * cumulative[-1])]), int(areas.size)
+    return (float(areas[np.searchsorted(cumulative, 0.5 * cumulative[-1])]), int(areas.size),
+            pixels)
 
 
 def _window_tasks(window) -> list[tuple[NDArray, int, NDArray]]:
@@ -393,8 +395,8 @@ def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> 
 
 
 def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
-    """Per colour (1, 2): the (typical lit-face area [px], whole faces seen) of each
-    size-check window of one image that shows at least 5; the windows are widened
+    """Per colour (1, 2): the (typical lit-face area [px], whole faces seen, colour pixels)
+    of each size-check window of one image that shows at least 5; the windows are widened
     ``SIZE_WIDEN`` times (once) when no colour shows 5 whole faces in any window (beads as
     large as the window is wide)."""
     for widen in (1, SIZE_WIDEN):
@@ -404,9 +406,9 @@ def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
         tasks = [task for win in wins for task in _window_tasks(win)]
         areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
         faces = {1: [], 2: []}
-        for k, (area, count) in zip((1, 2) * len(wins), areas):
+        for k, (area, count, pixels) in zip((1, 2) * len(wins), areas):
             if count >= 5:
-                faces[k].append((area, count))
+                faces[k].append((area, count, pixels))
         if faces[1] or faces[2] or wins[0][0].shape[1] >= prep.tube.length_px:
             break
     return faces
@@ -425,12 +427,16 @@ def _size_check(model: ColourModel, prepared: list[_Prepared]
     for prep in prepared:
         for k, found in _window_faces(model, prep).items():
             faces[k].extend(found)
-    typical = {}
+    typical, cross_section = {}, {}
     for k in (1, 2):
         if faces[k]:
-            a = np.array([v for v, _ in faces[k]])
-            n = np.array([m for _, m in faces[k]], dtype=float)
+            a, n, pixels = (np.array(v, dtype=float) for v in zip(*faces[k]))
             typical[k] = float(np.sum(a * n) / n.sum())
+            # two estimates of the bead's cross-section: its lit face, and the colour's pixels
+            # per face; their product decides which colour is the larger (a glare band that
+            # cuts the large beads' faces to the small ones' size leaves most of the large
+            # beads' pixels to few faces)
+            cross_section[k] = typical[k] * float(pixels.sum() / n.sum())
     if typical:
         # the dark-bead highlight rule probes about half the dark beads' radius away (the
         # smaller beads' without that rule)
@@ -438,7 +444,7 @@ def _size_check(model: ColourModel, prepared: list[_Prepared]
         radius = _face_radius(typical[dark] if dark in typical else min(typical.values()))
         model = dataclasses.replace(model, context_px=int(min(max(round(0.55 * radius), 2), 12)))
     small = _face_radius(min(typical.values())) if typical else float("nan")
-    if 1 in typical and 2 in typical and typical[1] > typical[2]:
+    if 1 in typical and 2 in typical and cross_section[1] > cross_section[2]:
         return model.swapped(), True, small
     return model, False, small
 

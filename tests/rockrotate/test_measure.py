@@ -238,8 +238,8 @@ def test_size_check_leaves_out_faces_cut_by_the_window_sides():
     cut = [(10 + 14 * k, c) for k in range(40) for c in (0, 31)]
     lab_whole, w_whole = _shaded_discs(whole, radius, shape)
     lab_all, w_all = _shaded_discs(whole + cut, radius, shape)
-    reference, n_whole = _lit_face_area(lab_whole, 1, w_whole)
-    area, n = _lit_face_area(lab_all, 1, w_all)
+    reference, n_whole, _ = _lit_face_area(lab_whole, 1, w_whole)
+    area, n, _ = _lit_face_area(lab_all, 1, w_all)
     assert n_whole == n == 40
     assert area == reference
 
@@ -259,3 +259,22 @@ def test_size_check_widens_its_windows_for_beads_wider_than_them(paint):
     assert abs(radius - 24.0) <= 0.15 * 24.0
     got = measure_image(painted.image, grid=(4, 4), roi=(80, 80, 980, 2680))
     assert abs(got.fraction_a - painted.truth((4, 4)).fraction_a) <= 0.02
+
+
+def test_size_check_tells_the_large_beads_under_a_wall_glare_band(paint):
+    # a glare band across the large beads (segregated: they fill the top half) cuts their lit
+    # faces to the small beads' size (lit-face medians 69-82 px against 70-72 px); the
+    # colour's pixels per face (~860 against ~142 px) still tell which beads are large.
+    # With A and B exchanged fraction_a would be 1 - 0.52 = 0.48 (issue gate: 0.02 on I_s,
+    # the accuracy tests' 0.03 on fraction_a)
+    from rockrotate.measure import _prepare, _size_check
+    from rockrotate.segment import fit_samples
+
+    painted = paint(seed=12, pattern="segregated", length_px=1200, height_px=300,
+                    wall_glare=1.4)
+    prep = _prepare(painted.image, roi=None, scale=1.0)
+    fitted = fit_samples([prep.sample], seed=0)
+    model, swapped, radius = _size_check(fitted, [prep])
+    assert abs(radius - 7.0) <= 0.15 * 7.0
+    got = measure_image(painted.image, grid=GRID)
+    assert abs(got.fraction_a - painted.truth(GRID).fraction_a) <= 0.03
