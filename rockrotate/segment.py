@@ -550,9 +550,9 @@ def _field(sample: _Sample, means, covs, weights, *, fixed_constant: bool, round
     return coef
 
 
-EM_ITERATIONS = (15, 5, 5, 10)     # EM iterations before each field round and after the last
+EM_ITERATIONS = (10, 4, 4, 6)      # EM iterations before each field round and after the last
 HUBER_STEPS = 2                    # Huber reweightings of one field fit
-FIELD_STRIDE = 2                   # the field is fitted to every FIELD_STRIDE-th sample
+FIELD_STRIDE = 4                   # the field is fitted to every FIELD_STRIDE-th sample
 
 
 def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COMPONENTS):
