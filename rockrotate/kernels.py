@@ -1,6 +1,7 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
-count them per cell in one pass (:func:`classify_tube`); per-segment standard deviations of
-the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
+count them per cell in one pass (:func:`classify_tube`), with the dark-bead rules that read
+a pixel's surroundings (:func:`_context_label`, :func:`_flagged_label`); per-segment
+standard deviations of the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
 (:func:`label_areas`); the tube edge in a side profile (:func:`profile_crossing`); the
 colour LUT (:func:`build_lut`).
 
@@ -31,6 +32,13 @@ FIELD_MASK = (1 << FIELD_BITS) - 1
 SAT_FLAG = 1 << 60                # set in the entry of a clipped raw value
 ROUND_BIAS = 1 << 40              # makes the rounded fixed-point shift positive before truncation
 RUN_MIN = 16                      # rows and columns this long or longer use the run path [px]
+# A table entry is a label (0, 1, 2) or, in the tables of models with a dark colour (which
+# always classify with the context rule on), the dark colour's label with a flag: DISC_FLAG
+# for its dim shading, that colour only on a dark bead's disc, HIGHLIGHT_FLAG for a bright
+# "neither", that colour only where it encloses it (:func:`_flagged_label`)
+LABEL_MASK = 3
+DISC_FLAG = 4
+HIGHLIGHT_FLAG = 8
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="always")
@@ -74,9 +82,70 @@ def _context_label(img, row, col, acc, packed, lut, o1, o2, o3, s, context):
         r = row + dr
         c = col + dc
         if 0 <= r < h and 0 <= c < w:
-            if _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s) == want:
+            e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
+            if e == want or e == DISC_FLAG | want:
                 hits += 1
     return want if hits >= 3 else 0
+
+
+@njit(**JIT)
+def _probe(row, col, n, a):
+    """Pixel ``a`` px from (row, col) in direction ``n`` (0-3: left, right, up, down; 4-7:
+    the diagonals, each step rounded)."""
+    if n < 4:
+        return row + (0, 0, -a, a)[n], col + (-a, a, 0, 0)[n]
+    g = int(a * 0.7071067811865476 + 0.5)
+    return row + (-g, -g, g, g)[n - 4], col + (-g, g, -g, g)[n - 4]
+
+
+@njit(**JIT)
+def _enclosed(img, row, col, want, packed, lut, o1, o2, o3, s, d):
+    """True when colour ``want`` encloses pixel (row, col): in at least three of the four
+    axis directions the pixel ``d`` px away, or failing it the one ``2 d`` away, has that
+    colour's entry (lit or flagged dim), and none of the four ``d`` px away is the other bead
+    colour (a light bead's blurred edge beside a void or the layer behind is no highlight)."""
+    h = img.shape[0]
+    w = img.shape[1]
+    other = 3 - want
+    hits = 0
+    for n in range(4):
+        for ring in range(1, 3):
+            r, c = _probe(row, col, n, ring * d)
+            if 0 <= r < h and 0 <= c < w:
+                e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
+                if ring == 1 and e == other:
+                    return False
+                if e == want or e == DISC_FLAG | want:
+                    hits += 1
+                    break
+    return hits >= 3
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="never")
+def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
+    """Label of a pixel whose table ``entry`` carries a flag, for the colour
+    ``want = entry & LABEL_MASK``.
+
+    ``HIGHLIGHT_FLAG`` (neither, at least as bright as the dark colour's core): ``want`` when
+    that colour encloses the pixel (:func:`_enclosed`: a highlight on a dark bead), else 0.
+    ``DISC_FLAG`` (the dark colour's dim shading): ``want`` when one of the pixels ``d`` and
+    ``2 d`` px away in 8 directions is a lit face of that colour - its entry is ``want``
+    itself, or an enclosed highlight -, else 0 (a void, or the shadowed layer behind).
+    """
+    want = entry & LABEL_MASK
+    if entry & HIGHLIGHT_FLAG:
+        return want if _enclosed(img, row, col, want, packed, lut, o1, o2, o3, s, d) else 0
+    h = img.shape[0]
+    w = img.shape[1]
+    for ring in range(1, 3):
+        for n in range(8):
+            r, c = _probe(row, col, n, ring * d)
+            if 0 <= r < h and 0 <= c < w:
+                e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
+                if e == want or (e == HIGHLIGHT_FLAG | want
+                                 and _enclosed(img, r, c, want, packed, lut, o1, o2, o3, s, d)):
+                    return want
+    return 0
 
 
 @njit(**JIT)
@@ -141,13 +210,23 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
         label = lut[_lut_index(acc, o1, o2, o3, sh[t])]
         labs[t] = label if acc < SAT_FLAG else 0
         bright[t] = ((acc & FIELD_MASK) + o3 - sh[t]) * inv_fix_w + w_lo
-    # ... then the dark-bead context rule on the pixels left at 0
+    # ... then the dark-bead context rule on the pixels left at 0, and the dark-disc rule on
+    # the flagged ones (both read the table's entries, not the labels being written)
     if context[0] > 0:
         for t in range(k):
             if labs[t] == 0:
                 c = col + t
                 labs[t] = _context_label(img, row, c, _pixel_sum(img, packed, row, c), packed,
                                          lut, o1, o2, o3, sh[t], context)
+            elif labs[t] > LABEL_MASK:
+                labs[t] = _flagged_label(img, row, col + t, labs[t], packed, lut, o1, o2,
+                                         o3, sh[t], context[2])
+    else:
+        # (flags come with the rule on; without it: a dim dark pixel is its colour, a
+        # highlight neither, as the plain table would have them)
+        for t in range(k):
+            if labs[t] > LABEL_MASK:
+                labs[t] = labs[t] & LABEL_MASK if labs[t] < HIGHLIGHT_FLAG else 0
     n_a = 0
     n_b = 0
     for t in range(t0, k, pitch):
@@ -179,7 +258,10 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         ``p = (j + .5) / n_cols - .5`` and ``q = (i + .5) / n_rows - .5``.
     lut : (N_U * N_U * N_W,) int32
         Label per quantised ``(u1, u2, w - f)`` (``segment.lookup_table`` flattened; int32
-        for gathered loads).
+        for gathered loads). Entries with ``DISC_FLAG`` or ``HIGHLIGHT_FLAG`` (a dark
+        colour's table) are resolved by the dark-disc rule (:func:`_flagged_label`) at the
+        context's distance; they need the context rule on (``context[0] > 0``) and the label
+        path (the counting-only path reads plain labels).
     offsets : (3,) int64
         Added to each field (removing the biases and the LUT's lower edges) before the shift
         by ``FIX_BITS`` gives the bin; clamped to the table.

@@ -35,7 +35,17 @@ density times a flat density over its shading), unless it is a blend of the two 
 (an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
 white light (a highlight). With hues too alike (black and white, say) each pixel takes the
 class of largest posterior mass. Clipped pixels are neither, and so are pixels that a flat
-surface's component explains better than the bead colour they would take. Without given
+surface's component explains better than the bead colour they would take.
+
+A dark colour (black) has a rim as dark as a void or as the shadowed layer of light beads
+behind the wall layer, and its highlights are as bright as a light colour's blurred edge.
+Such pixels are that colour only on a dark bead's disc: a dim one when a lit face of the
+colour (brighter than its core by ``LIT_ABOVE_CORE``) lies within about a bead radius, a
+bright one when the colour encloses it (the dark-disc rule: flagged table entries that
+``kernels.classify_tube`` resolves from the pixels around, at the bead-size check's probe
+distance).
+
+Without given
 colours A is the colour whose lit bead faces are smaller; with ``colors`` the colours are
 matched to the nominal ones after fitting one gain per channel (which absorbs a white-balance
 cast).
@@ -80,6 +90,10 @@ FLAT_SHADE = 0.1           # least brightness spread beyond noise of a shaded be
 BLEND_SLACK = 0.1          # chromaticity slack of a blend of two colours about the ideal one [-]
 TIGHT_FACTOR = 2.0         # a bead colour is at most this much broader in chromaticity than the
                            # tightest shaded component (dark voids and blends are broader) [-]
+DARK_GAP = SHADOW_GAP[0]   # two hues this far apart in core log brightness: the darker one is
+                           # a dark colour (its dim pixels need a disc, :func:`_flag_dim_dark`)
+LIT_ABOVE_CORE = 0.15       # a dark bead's lit face: this much brighter than its colour's core
+                           # (mid-shading) [-]; a shadowed layer behind or a void stays below
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
 W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
@@ -164,9 +178,12 @@ class ColourModel:
         cores take the hue of the nearer core (a linear rule that splits a blended edge pixel
         evenly), brighter ones (highlights) that of the more probable colour.
     dark_floor : (int, float, float) or None
-        Hues too alike (e.g. black and white): ``(label, floor, core_w)`` of the darker
-        colour; pixels between its floor (minimum-error threshold against the shadow below)
-        and its core brightness are that colour.
+        ``(label, floor, core_w)`` of the darker colour when it is dark: hues too alike (e.g.
+        black and white; pixels between its floor, a minimum-error threshold against the
+        shadow below, and its core brightness are that colour), or two hues whose cores lie
+        ``DARK_GAP`` or more apart in brightness (black and cream; the floor is its shade
+        floor). Its pixels dimmer than its lit faces, and the bright "neither" ones, are then
+        decided by their surroundings (the dark-disc rule, :func:`_flag_dim_dark`).
     context_px : int or None
         Probe distance [px] of the rule that gives a highlight on a dark bead to the bead
         (about half a small bead's radius, from the bead sizes); None: the default.
@@ -354,8 +371,34 @@ def _lookup_table_cached(model):
                         np.array([arr["means"][k, 2] for k in model.cores]))
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
+    if model.dark_floor is not None:
+        _flag_dim_dark(lut, axes, int(model.dark_floor[0]), float(model.dark_floor[2]))
     lut.setflags(write=False)
     return lut, axes
+
+
+def _flag_dim_dark(lut, axes, label: int, core_w: float) -> None:
+    """Flag the bins that a dark colour's beads decide by their surroundings (in place).
+
+    The dark colour's bins dimmer than its lit faces (``core_w + LIT_ABOVE_CORE``) get
+    ``kernels.DISC_FLAG``: such a pixel is that colour only on a dark bead's disc, near one of
+    its lit faces; elsewhere it is a void or the shadowed layer behind, which can be as dark
+    as a black bead's rim. The "neither" bins at least as bright as its core get
+    ``kernels.HIGHLIGHT_FLAG`` and its label: such a pixel (a highlight) is that colour where
+    the colour encloses it (``kernels._flagged_label``).
+    """
+    from .kernels import DISC_FLAG, HIGHLIGHT_FLAG
+
+    w_lo, w_scale = axes[2], axes[3]
+    centres = w_lo + (np.arange(lut.shape[2]) + 0.5) / w_scale
+    dim = centres < core_w + LIT_ABOVE_CORE
+    block = lut[:, :, dim]
+    block[block == label] |= DISC_FLAG
+    lut[:, :, dim] = block
+    bright = centres >= core_w
+    block = lut[:, :, bright]
+    block[block == 0] = HIGHLIGHT_FLAG | label
+    lut[:, :, bright] = block
 
 
 def _flat_surfaces_neither(lut, axes, means, prec, log_norms, classes, surfaces) -> None:
@@ -817,6 +860,11 @@ def _label_components(means, covs, weights, colors, x=None):
     dark = None
     if distinct:
         floors = _shade_floors(x, means, covs, classes, k1, k2)
+        kd = k1 if means[k1][2] < means[k2][2] else k2
+        if abs(gap) >= DARK_GAP:
+            # a dark colour (black beside cream): the lighter colour's shadowed layer behind
+            # is as dark as its shading, so its dim pixels need a dark bead's disc
+            dark = (int(classes[kd]), float(floors[int(classes[kd]) - 1]), float(means[kd][2]))
     elif x is not None:
         kd = k1 if means[k1][2] < means[k2][2] else k2
         kb = k2 if kd == k1 else k1

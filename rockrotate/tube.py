@@ -8,7 +8,10 @@ tube-frame offset (x along, y across) [px] is the image offset
 
 Detection (:func:`find_tube`) works in two steps. A coarse mask of textured pixels (local grey
 standard deviation: beads and voids alternate, a wall or background does not) on a strided copy
-of the image gives a rotated rectangle (``cv2.minAreaRect``). Each side is then refined at full
+of the image gives a rotated rectangle (``cv2.minAreaRect``); the mask is Otsu's threshold of
+the texture, or of its log when that region is clearly larger (black beads beside white ones
+are textured too, only less: linear, the threshold can split the two bead colours instead of
+the beads from their surroundings). Each side is then refined at full
 resolution: along lines parallel to the side the variance of the pixel values is low outside
 (uniform wall or background) and high inside (beads), and the side lies where that variance
 crosses halfway between the two levels. Fitting a line to the crossing in several segments per
@@ -150,6 +153,7 @@ _COARSE_SIDE = 512      # strided copy's longer side [px]
 _COARSE_SHORT = 48      # strided copy's shorter side, at least [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
+_WIDER_REGION = 1.2     # the log-texture region replaces the linear one when this much larger
 _PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles [px]
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
 _COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
@@ -210,16 +214,24 @@ def _coarse_rectangle(rgb, step, name):
     top = float(np.percentile(thin, 99.5))
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
-    scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
-    thresh, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
-    # the largest textured blob (outer contours: cheaper than labelling every component)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
+    linear = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
+    contour = _largest_blob(linear, k)
+    # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
+    # is, only darker. With both (black and white beads) Otsu's threshold on the texture can
+    # split the bright beads from the dark ones instead of all the beads from their
+    # surroundings; on the log of the texture it does not. The log threshold's region stands
+    # when it is the clearly larger one (else the linear one, which hugs the tube's edges).
+    lo = max(float(np.percentile(thin, 1.0)), 1e-3 * top, 0.1)
+    if top > lo:
+        logged = np.clip(np.log(np.maximum(std, lo) * (1.0 / lo)) * (255.0 / math.log(top / lo)),
+                         0, 255).astype(np.uint8)
+        wide = _largest_blob(logged, k)
+        if wide is not None and (contour is None or cv2.contourArea(wide)
+                                 > _WIDER_REGION * cv2.contourArea(contour)):
+            contour = wide
+    if contour is None:
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
-    contour = max(contours, key=cv2.contourArea)
-    region = np.zeros_like(mask)
+    region = np.zeros(std.shape, np.uint8)
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
     region = region.astype(bool)
     thin_region = region[::2, ::2]
@@ -244,6 +256,19 @@ def _coarse_rectangle(rgb, step, name):
         ex = -ex
     angle_deg = math.degrees(math.atan2(-ex[1], ex[0]))
     return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
+
+
+def _largest_blob(scaled, k):
+    """Outer contour of the largest region above Otsu's threshold of ``scaled`` (uint8),
+    closed and opened by a ``k`` x ``k`` square; None when there is none."""
+    import cv2
+
+    _, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
+    # outer contours: cheaper than labelling every component
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(contours, key=cv2.contourArea) if contours else None
 
 
 def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:

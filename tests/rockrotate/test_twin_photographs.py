@@ -47,15 +47,14 @@ CAMERAS = {
     "combined": dict(noise_sigma=4.0, blur_sigma=0.7, jpeg_quality=85, falloff=0.25,
                      specular=0.5),
 }
-#: measured 2026-12-13 (max |dI_s| over the four patterns, and where). All three: the tube is
-#: lost against the dark backdrop where black beads touch its edge (rows found 144-296 of 300,
-#: columns 275-1198 of 1200); and, with the true tube, the layer behind of white or cream beads
-#: at 12 % (grey 14-30) is the black beads' own shaded rim (23-48) in colour, so it reads black
-#: (I_s off by 0.26, 0.14, 0.09 with the true tube).
+#: measured 2026-12-13 (max |dI_s| over the four patterns, and where). The tube is found
+#: whole against the dark backdrop now (texture thresholded in log), and the dim layer of
+#: white beads behind no longer reads black away from a black bead's lit face (the dark-disc
+#: rule), which brought white_black from 0.148 to 0.019 and cream_black from 0.194 to 0.008.
+#: black_white is left: its small black beads' discs reach over the gaps beside them, where
+#: the layer behind shows, and the layer behind still reads black there.
 KNOWN_FAILURES = {
-    "black_white": "0.204 (bottom): tube edge lost; layer behind reads black",
-    "white_black": "0.148 (bottom): tube edge lost; layer behind reads black",
-    "cream_black": "0.194 (left): tube edge lost; layer behind reads black",
+    "black_white": "0.07 (bottom): the layer behind, beside the small black beads, reads black",
 }
 
 

@@ -1,0 +1,108 @@
+"""The dark-disc rule: a dark colour's dim shading counts only on a dark bead's disc.
+
+A black bead's rim is as dark as a void or the shadowed layer of light beads behind the
+wall layer; what tells them apart is the bead's lit face within a bead radius. The colour
+table flags the dark colour's dim bins (``kernels.DISC_FLAG``) and the bright "neither" bins
+(``kernels.HIGHLIGHT_FLAG``); ``kernels.classify_tube`` resolves them from the pixels around.
+"""
+import numpy as np
+import pytest
+
+from rockrotate.grid import cell_index
+from rockrotate.kernels import DISC_FLAG, FIX_BITS, HIGHLIGHT_FLAG, classify_tube
+from rockrotate.measure import _packed_tables
+from rockrotate.segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO, log_table
+from rockrotate.tube import TubeGeometry
+
+AXES = (U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO))
+VOID, DIM, LIT, GLINT, WHITE = 8, 25, 48, 120, 220      # grey levels of the scene
+
+
+def _bin(v):
+    return int(np.floor((log_table(8)[v] - AXES[2]) * AXES[3]))
+
+
+def _lut():
+    """By brightness only: void -> 0, dim -> dark (flagged), lit -> dark, glint -> neither
+    (flagged highlight), white -> 2."""
+    lut = np.zeros((N_U, N_U, N_W), np.uint8)
+    edges = [(_bin(a) + _bin(b)) // 2 for a, b in ((VOID, DIM), (DIM, LIT), (LIT, GLINT),
+                                                     (GLINT, WHITE))]
+    lut[:, :, edges[0]:edges[1]] = DISC_FLAG | 1
+    lut[:, :, edges[1]:edges[2]] = 1
+    lut[:, :, edges[2]:edges[3]] = HIGHLIGHT_FLAG | 1
+    lut[:, :, edges[3]:] = 2
+    return lut
+
+
+def _disc(img, cy, cx, r, value):
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    img[(yy - cy) ** 2 + (xx - cx) ** 2 < r * r] = value
+
+
+@pytest.fixture(scope="module")
+def scene():
+    img = np.full((60, 160, 3), VOID, np.uint8)
+    _disc(img, 30, 30, 9, DIM)      # a black bead: dim rim ...
+    _disc(img, 29, 29, 6.5, LIT)    # ... around its lit face (the brighter half) ...
+    _disc(img, 28, 28, 1.5, GLINT)  # ... with a highlight
+    _disc(img, 30, 80, 7, DIM)      # the layer behind, seen through a gap: dim, no lit face
+    _disc(img, 30, 130, 8, WHITE)   # a white bead ...
+    _disc(img, 30, 130, 2, GLINT)   # ... whose highlight is no black bead's
+    return img
+
+
+def _classify(kernel, img, lut, context, write_labels=True):
+    packed, offsets, _ = _packed_tables(8, AXES)
+    tube = TubeGeometry(origin_xy=(0.0, 0.0), angle_deg=0.0, length_px=img.shape[1],
+                        height_px=img.shape[0])
+    row_cell, col_cell = cell_index(tube.shape, (1, 2))
+    counts = np.zeros((tube.height_px, 2, 2), np.int64)
+    labels = np.zeros(tube.shape if write_labels else (1, 1), np.uint8)
+    bright = np.zeros(labels.shape, np.float32)
+    frame = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0, AXES[3], AXES[2]])
+    kernel(img, packed, frame, np.zeros((4, 4)), lut.astype(np.int32).ravel(), offsets,
+           row_cell, col_cell, counts, labels, write_labels, bright,
+           np.asarray(context, np.int64), 1)
+    return labels, counts.sum(axis=0)
+
+
+def test_dim_dark_pixels_count_only_on_a_dark_bead_disc(scene):
+    # probes 5 and 10 px away: about half and one bead radius (measure: 0.55 r)
+    w_core = _bin(LIT) << FIX_BITS
+    labels, counts = _classify(classify_tube, scene, _lut(), (1, w_core, 5))
+    yy, xx = np.mgrid[0:60, 0:160]
+    bead = (yy - 30) ** 2 + (xx - 30) ** 2 < 81
+    behind = (yy - 30) ** 2 + (xx - 80) ** 2 < 49
+    white = (yy - 30) ** 2 + (xx - 130) ** 2 < 64
+    assert np.all(labels[bead] == 1)                      # rim, lit face and highlight
+    assert np.all(labels[behind] == 0)                    # no lit face within reach
+    assert np.all(labels[white & ((yy - 30) ** 2 + (xx - 130) ** 2 >= 4)] == 2)
+    assert np.all(labels[(yy - 30) ** 2 + (xx - 130) ** 2 < 4] == 0)   # not enclosed by black
+    assert np.all(labels[~(bead | behind | white)] == 0)
+    assert labels.max() <= 2
+    # counting alone gives the label image's counts, and the plain-Python kernel the same
+    _, fast = _classify(classify_tube, scene, _lut(), (1, w_core, 5), write_labels=False)
+    assert fast[:, 0].sum() == np.sum(labels == 1) and fast[:, 1].sum() == np.sum(labels == 2)
+    plain, _ = _classify(classify_tube.py_func, scene, _lut(), (1, w_core, 5))
+    np.testing.assert_array_equal(plain, labels)
+
+
+def test_flags_without_the_context_rule_fall_back_to_plain_labels(scene):
+    # the rule off (label 0): a flagged bin is never written as a label above 2
+    labels, _ = _classify(classify_tube, scene, _lut(), (0, 0, 3))
+    assert labels.max() <= 2
+
+
+def test_a_dark_colour_of_another_hue_gets_the_rule_and_two_bright_hues_do_not(paint):
+    from rockrotate.measure import _prepare
+    from rockrotate.segment import fit_samples, lookup_table
+
+    for colors, dark in ((("#e8d9b0", "#2e2e2e"), True), (("#d03a2f", "#2f5fd0"), False)):
+        image = paint(seed=3, pattern="mixed", colors=colors, length_px=600,
+                      height_px=160).image
+        model = fit_samples([_prepare(image, roi=None, scale=1.0).sample], seed=0)
+        assert model.shade_floor is not None           # two distinct hues
+        assert (model.dark_floor is not None) == dark
+        lut, _ = lookup_table(model)
+        assert bool(np.any(lut > 2)) == dark            # flagged bins only with a dark colour
