@@ -129,17 +129,20 @@ def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
     ``HIGHLIGHT_FLAG`` (neither, at least as bright as the dark colour's core): ``want`` when
     that colour encloses the pixel (:func:`_enclosed`: a highlight on a dark bead), else 0.
     ``DISC_FLAG`` (the dark colour's dim shading): ``want`` when one of the pixels ``d`` and
-    ``2 d`` px away in 8 directions is a lit face of that colour - its entry is ``want``
-    itself, or an enclosed highlight -, else 0 (a void, or the shadowed layer behind).
+    ``3 d / 2`` px away in 8 directions is a lit face of that colour - its entry is ``want``
+    itself, or an enclosed highlight -, else 0 (a void, or the shadowed layer behind). With
+    ``d`` about half the dark beads' radius (``measure``'s probe distance) that reaches about
+    0.8 radii: a bead's dim rim lies within half a radius of its lit face (to 0.4-0.6 r in
+    painted and rendered photographs), the gaps beside it mostly further.
     """
     want = entry & LABEL_MASK
     if entry & HIGHLIGHT_FLAG:
         return want if _enclosed(img, row, col, want, packed, lut, o1, o2, o3, s, d) else 0
     h = img.shape[0]
     w = img.shape[1]
-    for ring in range(1, 3):
+    for a in (d, (3 * d) // 2):
         for n in range(8):
-            r, c = _probe(row, col, n, ring * d)
+            r, c = _probe(row, col, n, a)
             if 0 <= r < h and 0 <= c < w:
                 e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
                 if e == want or (e == HIGHLIGHT_FLAG | want

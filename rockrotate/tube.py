@@ -214,18 +214,20 @@ def _coarse_rectangle(rgb, step, name):
     top = float(np.percentile(thin, 99.5))
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
-    linear = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
-    contour = _largest_blob(linear, k)
+    scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
+    level, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    contour = _largest_blob(mask, k)
     # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
     # is, only darker. With both (black and white beads) Otsu's threshold on the texture can
     # split the bright beads from the dark ones instead of all the beads from their
     # surroundings; on the log of the texture it does not. The log threshold's region stands
-    # when it is the clearly larger one (else the linear one, which hugs the tube's edges).
-    lo = max(float(np.percentile(thin, 1.0)), 1e-3 * top, 0.1)
-    if top > lo:
-        logged = np.clip(np.log(np.maximum(std, lo) * (1.0 / lo)) * (255.0 / math.log(top / lo)),
-                         0, 255).astype(np.uint8)
-        wide = _largest_blob(logged, k)
+    # when it is clearly the larger (else the linear one, which hugs the tube's edges): first
+    # in pixel counts from the histogram, then in blob areas.
+    hist = cv2.calcHist([scaled], [0], None, [256], [0, 256]).ravel()
+    log_level = _otsu_level(hist, np.log(np.arange(256) + 0.5))
+    above = np.r_[np.cumsum(hist[::-1])[::-1], 0.0]   # pixels at or above each level
+    if log_level < level and above[log_level + 1] > _WIDER_REGION * above[int(level) + 1]:
+        wide = _largest_blob((scaled > log_level).astype(np.uint8), k)
         if wide is not None and (contour is None or cv2.contourArea(wide)
                                  > _WIDER_REGION * cv2.contourArea(contour)):
             contour = wide
@@ -258,17 +260,29 @@ def _coarse_rectangle(rgb, step, name):
     return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
 
 
-def _largest_blob(scaled, k):
-    """Outer contour of the largest region above Otsu's threshold of ``scaled`` (uint8),
-    closed and opened by a ``k`` x ``k`` square; None when there is none."""
+def _largest_blob(mask, k):
+    """Outer contour of the largest region of a 0/1 uint8 ``mask`` once closed and opened by
+    a ``k`` x ``k`` square; None when there is none."""
     import cv2
 
-    _, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
     # outer contours: cheaper than labelling every component
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     return max(contours, key=cv2.contourArea) if contours else None
+
+
+def _otsu_level(hist, x) -> int:
+    """Otsu's threshold of a 256-bin histogram whose bin ``v`` holds the value ``x[v]``: the
+    level ``t`` (pixels above ``t`` are the upper class) of largest between-class variance."""
+    w0 = np.cumsum(hist)[:-1]
+    m0 = np.cumsum(hist * x)[:-1]
+    n, total = float(hist.sum()), float((hist * x).sum())
+    w1 = n - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = np.where((w0 > 0) & (w1 > 0),
+                           w0 * w1 * (m0 / w0 - (total - m0) / w1) ** 2, -1.0)
+    return int(np.argmax(between))
 
 
 def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:

@@ -48,13 +48,14 @@ CAMERAS = {
                      specular=0.5),
 }
 #: measured 2026-12-13 (max |dI_s| over the four patterns, and where). The tube is found
-#: whole against the dark backdrop now (texture thresholded in log), and the dim layer of
-#: white beads behind no longer reads black away from a black bead's lit face (the dark-disc
-#: rule), which brought white_black from 0.148 to 0.019 and cream_black from 0.194 to 0.008.
-#: black_white is left: its small black beads' discs reach over the gaps beside them, where
-#: the layer behind shows, and the layer behind still reads black there.
+#: whole against the dark backdrop now (texture thresholded in log when that finds the larger
+#: region), and the dim layer of white beads behind no longer reads black away from a black
+#: bead's lit face (the dark-disc rule): white_black 0.148 -> 0.015, cream_black 0.194 ->
+#: 0.009 (other packing seeds: 0.014 / 0.019 and 0.006 / 0.009). black_white is left: the
+#: layer behind shows in the gaps beside its small black beads, within their discs' reach,
+#: and still reads black there (0.204 -> 0.063; other seeds 0.037, 0.062).
 KNOWN_FAILURES = {
-    "black_white": "0.07 (bottom): the layer behind, beside the small black beads, reads black",
+    "black_white": "0.063 (bottom): the layer behind, beside the small black beads, reads black",
 }
 
 
