@@ -8,7 +8,10 @@ tube-frame offset (x along, y across) [px] is the image offset
 
 Detection (:func:`find_tube`) works in two steps. A coarse mask of textured pixels (local grey
 standard deviation: beads and voids alternate, a wall or background does not) on a strided copy
-of the image gives a rotated rectangle (``cv2.minAreaRect``). Each side is then refined at full
+of the image gives a rotated rectangle (``cv2.minAreaRect``); the mask is Otsu's threshold of
+the texture, or of its log when that region is clearly larger (black beads beside white ones
+are textured too, only less: linear, the threshold can split the two bead colours instead of
+the beads from their surroundings). Each side is then refined at full
 resolution: along lines parallel to the side the variance of the pixel values is low outside
 (uniform wall or background) and high inside (beads), and the side lies where that variance
 crosses halfway between the two levels. Fitting a line to the crossing in several segments per
@@ -150,6 +153,7 @@ _COARSE_SIDE = 512      # strided copy's longer side [px]
 _COARSE_SHORT = 48      # strided copy's shorter side, at least [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
+_WIDER_REGION = 1.2     # the log-texture region replaces the linear one when this much larger
 _PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles [px]
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
 _COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
@@ -211,15 +215,25 @@ def _coarse_rectangle(rgb, step, name):
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
     scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
-    thresh, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
-    # the largest textured blob (outer contours: cheaper than labelling every component)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
+    level, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    contour = _largest_blob(mask, k)
+    # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
+    # is, only darker. With both (black and white beads) Otsu's threshold on the texture can
+    # split the bright beads from the dark ones instead of all the beads from their
+    # surroundings; on the log of the texture it does not. The log threshold's region stands
+    # when it is clearly the larger (else the linear one, which hugs the tube's edges): first
+    # in pixel counts from the histogram, then in blob areas.
+    hist = cv2.calcHist([scaled], [0], None, [256], [0, 256]).ravel()
+    log_level = _otsu_level(hist, np.log(np.arange(256) + 0.5))
+    above = np.r_[np.cumsum(hist[::-1])[::-1], 0.0]   # pixels at or above each level
+    if log_level < level and above[log_level + 1] > _WIDER_REGION * above[int(level) + 1]:
+        wide = _largest_blob((scaled > log_level).astype(np.uint8), k)
+        if wide is not None and (contour is None or cv2.contourArea(wide)
+                                 > _WIDER_REGION * cv2.contourArea(contour)):
+            contour = wide
+    if contour is None:
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
-    contour = max(contours, key=cv2.contourArea)
-    region = np.zeros_like(mask)
+    region = np.zeros(std.shape, np.uint8)
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
     region = region.astype(bool)
     thin_region = region[::2, ::2]
@@ -244,6 +258,31 @@ def _coarse_rectangle(rgb, step, name):
         ex = -ex
     angle_deg = math.degrees(math.atan2(-ex[1], ex[0]))
     return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
+
+
+def _largest_blob(mask, k):
+    """Outer contour of the largest region of a 0/1 uint8 ``mask`` once closed and opened by
+    a ``k`` x ``k`` square; None when there is none."""
+    import cv2
+
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
+    # outer contours: cheaper than labelling every component
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(contours, key=cv2.contourArea) if contours else None
+
+
+def _otsu_level(hist, x) -> int:
+    """Otsu's threshold of a 256-bin histogram whose bin ``v`` holds the value ``x[v]``: the
+    level ``t`` (pixels above ``t`` are the upper class) of largest between-class variance."""
+    w0 = np.cumsum(hist)[:-1]
+    m0 = np.cumsum(hist * x)[:-1]
+    n, total = float(hist.sum()), float((hist * x).sum())
+    w1 = n - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = np.where((w0 > 0) & (w1 > 0),
+                           w0 * w1 * (m0 / w0 - (total - m0) / w1) ** 2, -1.0)
+    return int(np.argmax(between))
 
 
 def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:

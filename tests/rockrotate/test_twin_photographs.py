@@ -47,15 +47,15 @@ CAMERAS = {
     "combined": dict(noise_sigma=4.0, blur_sigma=0.7, jpeg_quality=85, falloff=0.25,
                      specular=0.5),
 }
-#: measured 2026-12-13 (max |dI_s| over the four patterns, and where). All three: the tube is
-#: lost against the dark backdrop where black beads touch its edge (rows found 144-296 of 300,
-#: columns 275-1198 of 1200); and, with the true tube, the layer behind of white or cream beads
-#: at 12 % (grey 14-30) is the black beads' own shaded rim (23-48) in colour, so it reads black
-#: (I_s off by 0.26, 0.14, 0.09 with the true tube).
+#: measured 2026-12-13 (max |dI_s| over the four patterns, and where). The tube is found
+#: whole against the dark backdrop now (texture thresholded in log when that finds the larger
+#: region), and the dim layer of white beads behind no longer reads black away from a black
+#: bead's lit face (the dark-disc rule): white_black 0.148 -> 0.015, cream_black 0.194 ->
+#: 0.009 (other packing seeds: 0.014 / 0.019 and 0.006 / 0.009). black_white is left: the
+#: layer behind shows in the gaps beside its small black beads, within their discs' reach,
+#: and still reads black there (0.204 -> 0.063; other seeds 0.037, 0.062).
 KNOWN_FAILURES = {
-    "black_white": "0.204 (bottom): tube edge lost; layer behind reads black",
-    "white_black": "0.148 (bottom): tube edge lost; layer behind reads black",
-    "cream_black": "0.194 (left): tube edge lost; layer behind reads black",
+    "black_white": "0.063 (bottom): the layer behind, beside the small black beads, reads black",
 }
 
 
