@@ -741,6 +741,14 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     return out
 
 
+def _lit_core(cluster, means, weights) -> int:
+    """A colour cluster's core: its brightest component within ``RIVAL_SHARE`` of the
+    heaviest's weight (bead faces are lit; a dimmer component as heavy holds the colour's
+    rims, or voids and the shadowed layer behind of its brightness)."""
+    top = max(float(weights[j]) for j in cluster)
+    return max((j for j in cluster if weights[j] >= RIVAL_SHARE * top), key=lambda j: means[j][2])
+
+
 def _label_components(means, covs, weights, colors, x=None):
     """Classes of the components: of the colour clusters (:func:`_colour_clusters`, flat
     surfaces left out, :func:`_flat`) within ``RIVAL_SHARE`` of the heaviest lit one (not
@@ -790,12 +798,19 @@ def _label_components(means, covs, weights, colors, x=None):
         heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
-        k1 = max(order[0], key=lambda k: weights[k])
+        k1 = _lit_core(order[0], means, weights)
         mass_1 = float(weights[order[0]].sum())
         k2 = None
         candidates = []
-        for cluster in order[1:]:
-            k = max(cluster, key=lambda j: weights[j])
+        heads = [_lit_core(cl, means, weights) for cl in order]
+        # a colour of the first one's hue a shadow's gap brighter (white beside black) can
+        # be split over clusters (its shading spans more than SHADE_RANGE): together they
+        # weigh against being the first colour's highlight
+        lighter = sum(float(weights[cl].sum()) for cl, j in zip(order[1:], heads[1:])
+                      if means[j][2] >= means[k1][2] + SHADOW_GAP[0]
+                      and _chroma_distance(means[j], covs[j], means[k1], covs[k1])
+                      < CHROMA_DISTINCT)
+        for cluster, k in zip(order[1:], heads[1:]):
             mass_2 = float(weights[cluster].sum())
             if mass_2 < MIN_COLOUR_WEIGHT:
                 continue   # too few pixels for a bead colour (a void, a shadow speck)
@@ -804,6 +819,8 @@ def _label_components(means, covs, weights, colors, x=None):
                 continue   # a broad second colour must be substantial and not a shadow
             same_hue = _chroma_distance(means[k], covs[k], means[k1], covs[k1]) < CHROMA_DISTINCT
             gap = means[k1][2] - means[k][2]
+            if same_hue and gap <= -SHADOW_GAP[0]:
+                mass_2 = lighter
             if same_hue and mass_2 < SHADOW_WEIGHT * mass_1:
                 continue   # the first colour's own shadow or highlight, not a second colour
             if not same_hue or abs(gap) >= SHADOW_GAP[0]:

@@ -106,3 +106,34 @@ def test_a_dark_colour_of_another_hue_gets_the_rule_and_two_bright_hues_do_not(p
         assert (model.dark_floor is not None) == dark
         lut, _ = lookup_table(model)
         assert bool(np.any(lut > 2)) == dark            # flagged bins only with a dark colour
+
+
+def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
+    # The mixture fitted to a twin.render black-and-white photograph (small black beads at
+    # the bottom, packing seed 1001): void (0), voids and the dim layer behind, faintly
+    # tinted (1), black lit faces (2), a broad grey of blends (3), and white split into its
+    # shaded rims (4) and lit faces (5), 0.68 apart in brightness, over SHADE_RANGE: two
+    # clusters, each lighter than SHADOW_WEIGHT of black's. Weighed one by one, white read as
+    # black's highlight and the image as one colour (fraction_a 1.0, I_s off by 0.37); and
+    # the heavier dim component (1) made black's core, so the layer behind read black.
+    from rockrotate.segment import _label_components
+
+    s = (0.045, 0.045)
+    rows = [(0.159, (0.0, 0.0, -5.992), (*s, 0.251)),
+            (0.337, (0.047, -0.080, -4.400), (0.082, 0.082, 0.184)),
+            (0.249, (0.0, 0.0, -3.862), (*s, 0.274)),
+            (0.034, (0.0, 0.0, -2.888), (*s, 0.730)),
+            (0.083, (0.0, 0.0, -1.067), (*s, 0.431)),
+            (0.138, (0.0, 0.0, -0.389), (*s, 0.197))]
+    weights = np.array([r[0] for r in rows])
+    means = np.array([r[1] for r in rows], dtype=float)
+    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(weights), size=4000, p=weights / weights.sum())
+    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
+                                                                           axis2=2))[pick]
+    classes, _, _, _, _, dark = _label_components(means, covs, weights / weights.sum(), None, x)
+    assert classes[4] == classes[5] != 0 and classes[2] not in (0, classes[5])
+    assert classes[0] == 0
+    # black's core is its lit face (2), not the as heavy dim component (1)
+    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.862)
