@@ -210,9 +210,9 @@ def test_clean_sweep_over_more_seeds(check):
 #: Known failures of the slow sweep (seeds 10-12 x 4 patterns), measured 2026-12-13; strict,
 #: so a fix shows up as an XPASS failure and the entry must then be removed.
 KNOWN_SWEEP_FAILURES = {
-    "black_white": "I_s off by up to 0.024 (streamwise seed 10: the blurred rim of each white "
+    "black_white": "I_s off by up to 0.026 (streamwise seed 10: the blurred rim of each white "
                    "bead against a void has the black beads' brightness and reads black), "
-                   "fraction_a by 0.035",
+                   "fraction_a by up to 0.009",
 }
 
 

@@ -53,9 +53,12 @@ CAMERAS = {
 #: bead's lit face (the dark-disc rule): white_black 0.148 -> 0.015, cream_black 0.194 ->
 #: 0.009 (other packing seeds: 0.014 / 0.019 and 0.006 / 0.009). black_white is left: the
 #: layer behind shows in the gaps beside its small black beads, within their discs' reach,
-#: and still reads black there (0.204 -> 0.063; other seeds 0.037, 0.062).
+#: and still reads black there (0.204 -> 0.063; after the shorter colour fit, which read
+#: white as black's highlight there, 0.367; with white weighed as one colour 0.046 (bottom),
+#: other seeds 0.032, 0.050; with the true tube 0.031 on bottom: 12,000 px of the layer
+#: behind read black, 75 % of them within 3 px of a black bead, against 106,000 black).
 KNOWN_FAILURES = {
-    "black_white": "0.063 (bottom): the layer behind, beside the small black beads, reads black",
+    "black_white": "0.046 (bottom): the layer behind, beside the small black beads, reads black",
 }
 
 
