@@ -207,29 +207,32 @@ def test_clean_sweep_over_more_seeds(check):
     _assert_clean([check(name, kwargs) for name, kwargs in _clean_cases(SLOW_SEEDS)])
 
 
-#: Known failures of the slow sweep (seeds 10-12 x 4 patterns), measured 2026-12-13; strict,
-#: so a fix shows up as an XPASS failure and the entry must then be removed.
+#: Known failures of the slow sweep (seeds 10-12 x 4 patterns), measured 2026-12-13: the
+#: ceilings (I_s, fraction_a) sit just above the measured errors, so a regression fails the
+#: test outright (a strict xfail would hide it); between the ceilings and the gates it xfails,
+#: and a case that meets the gates fails until its entry is removed.
 KNOWN_SWEEP_FAILURES = {
-    "black_white": "I_s off by up to 0.026 (streamwise seed 10: the blurred rim of each white "
-                   "bead against a void has the black beads' brightness and reads black), "
-                   "fraction_a by up to 0.009",
+    "black_white": ((0.03, 0.015), "I_s off by up to 0.026 (streamwise seed 10: the blurred "
+                                   "rim of each white bead against a void has the black beads' "
+                                   "brightness and reads black), fraction_a by up to 0.009"),
 }
 
 
-def _sweep_case(case):
-    if case in KNOWN_SWEEP_FAILURES:
-        return pytest.param(case, marks=pytest.mark.xfail(
-            strict=True, reason=KNOWN_SWEEP_FAILURES[case]))
-    return case
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [_sweep_case(case) for case in sorted(HARD_CASES)])
+@pytest.mark.parametrize("case", sorted(HARD_CASES))
 def test_hard_case_sweep_over_seeds_and_patterns(check, case):
     rows = [check(*_hard_case(case, seed, pattern))
             for seed in SLOW_SEEDS[:3] for pattern in PATTERNS]
-    assert max(row.d_is for row in rows) <= HARD_MAX, _table(rows)
-    assert max(row.d_fa for row in rows) <= FRACTION_HARD, _table(rows)
+    d_is, d_fa = max(row.d_is for row in rows), max(row.d_fa for row in rows)
+    if case in KNOWN_SWEEP_FAILURES:
+        (ceiling_is, ceiling_fa), reason = KNOWN_SWEEP_FAILURES[case]
+        assert d_is <= ceiling_is and d_fa <= ceiling_fa, (
+            "known failure got worse\n" + _table(rows))
+        assert d_is > HARD_MAX or d_fa > FRACTION_HARD, (
+            f"{case} now meets the gates: remove it from KNOWN_SWEEP_FAILURES")
+        pytest.xfail(f"{reason}; now {d_is:.4f} / {d_fa:.4f}")
+    assert d_is <= HARD_MAX, _table(rows)
+    assert d_fa <= FRACTION_HARD, _table(rows)
 
 
 def accuracy_table(seeds=CLEAN_SEEDS) -> str:

@@ -57,8 +57,13 @@ CAMERAS = {
 #: white as black's highlight there, 0.367; with white weighed as one colour 0.046 (bottom),
 #: other seeds 0.032, 0.050; with the true tube 0.031 on bottom: 12,000 px of the layer
 #: behind read black, 75 % of them within 3 px of a black bead, against 106,000 black).
+#: Each known failure carries a ceiling just above its measured error: the test fails outright
+#: above it (a strict xfail would hide a regression - the shorter colour fit once took
+#: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
+#: fails when the setting meets the gate (then remove it here).
 KNOWN_FAILURES = {
-    "black_white": "0.046 (bottom): the layer behind, beside the small black beads, reads black",
+    "black_white": (0.05, "0.046 (bottom): the layer behind, beside the small black beads, "
+                          "reads black"),
 }
 
 
@@ -92,14 +97,7 @@ def packings():
             for i, (name, phi) in enumerate(PATTERNS.items())}
 
 
-def _case(name):
-    if name in KNOWN_FAILURES:
-        return pytest.param(name, marks=pytest.mark.xfail(strict=True,
-                                                          reason=KNOWN_FAILURES[name]))
-    return name
-
-
-@pytest.mark.parametrize("camera", [_case(name) for name in CAMERAS])
+@pytest.mark.parametrize("camera", list(CAMERAS))
 def test_twin_photographs_meet_the_hard_case_gate(packings, camera):
     from rockrotate.grid import cell_counts
     from rockrotate.measure import measure_image
@@ -114,4 +112,10 @@ def test_twin_photographs_meet_the_hard_case_gate(packings, camera):
         truth = intensity_of_segregation(*cell_counts(photo.labels, GRID))
         measured = measure_image(photo.image, grid=GRID).intensity_of_segregation
         errors[pattern] = abs(measured - truth)
-    assert max(errors.values()) <= HARD_MAX, errors
+    worst = max(errors.values())
+    if camera in KNOWN_FAILURES:
+        ceiling, reason = KNOWN_FAILURES[camera]
+        assert worst <= ceiling, f"known failure got worse: {errors} (ceiling {ceiling})"
+        assert worst > HARD_MAX, f"{camera} now meets the gate: remove it from KNOWN_FAILURES"
+        pytest.xfail(f"{reason}; now {worst:.3f}")
+    assert worst <= HARD_MAX, errors
