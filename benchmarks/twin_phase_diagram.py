@@ -93,6 +93,52 @@ def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.Da
     return summary
 
 
+def run_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """One row per run of a DEM sweep: pair, length, rocks per trial, verdict, the four
+    plateaus, and rockrotate's two statistics in units of the control level with their
+    intervals: (control - rock_rotate) (mixed at >= 20 %, segregated within +-20 %) and
+    rock_rotate (left - right) (boundary at >= 25 %), read from each run's verdict.json."""
+    rows = []
+    for row in summary.itertuples():
+        record = json.loads((Path(row.folder) / "verdict.json").read_text())
+        decisions = {d["name"]: d for d in record.get("decisions", [])}
+        out = {"pair": f"{row.small_mm:g}/{row.large_mm:g}", "size_ratio": row.size_ratio,
+               "length_cm": row.length_cm, "rocks": int(row.images) // 2,
+               "verdict": row.verdict}
+        for trial in ("rock_rotate", "control"):
+            for side in ("left", "right"):
+                out[f"{'rr' if trial == 'rock_rotate' else 'ctl'}_{side}"] = getattr(
+                    row, f"plateau_{trial}_{side}")
+        for name, key in (("mixed", "ctl_minus_rr"), ("boundary", "left_minus_right")):
+            d = decisions.get(name)
+            out[key] = None if d is None else d["statistic"]
+            out[f"{key}_lo"], out[f"{key}_hi"] = ((None, None) if d is None
+                                                  else d["statistic_interval"])
+        rows.append(out)
+    if not rows:
+        return pd.DataFrame()
+    return pd.DataFrame(rows).sort_values(["size_ratio", "length_cm"]).reset_index(drop=True)
+
+
+def records(frame: pd.DataFrame) -> list[dict]:
+    """A frame's rows for results.json (missing values as null: JSON has no NaN)."""
+    return frame.astype(object).where(frame.notna(), None).to_dict(orient="records")
+
+
+def seed_comparison(first: pd.DataFrame, second: pd.DataFrame) -> pd.DataFrame:
+    """The runs of two seeds side by side (joined on pair and length; :func:`run_table`
+    frames): verdicts and both statistics, to read one seed's figures against the other's."""
+    if first.empty or second.empty:
+        raise ValueError("--periodic-seed-dir: no finished run there or in --periodic-dir")
+    keep = ["pair", "length_cm", "rocks", "verdict", "ctl_minus_rr", "left_minus_right"]
+    joined = first[keep].merge(second[keep], on=["pair", "length_cm"],
+                               suffixes=("_seed1", "_seed2"))
+    if joined.empty:
+        raise ValueError("--periodic-seed-dir: no run there matches a run of --periodic-dir "
+                         "(same pair and length)")
+    return joined
+
+
 def separation(frame: pd.DataFrame, k: float) -> list[dict]:
     """Per size ratio: runs, decided (mixed or segregated) runs, and how many of those Eq. 16
     with constant ``k`` (and with the paper's K = 2.2) puts on the wrong side."""
@@ -319,6 +365,9 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="Table I timing repeats")
     parser.add_argument("--periodic-dir", default=None,
                         help="periodic sweep folder (twin sweep --fidelity periodic --out DIR)")
+    parser.add_argument("--periodic-seed-dir", default=None,
+                        help="a second periodic sweep folder of the same runs at another "
+                        "seed (twin sweep --seed 2): compared run by run, not in the fit")
     parser.add_argument("--run-periodic", action="store_true",
                         help="run the missing periodic runs at --periodic-lengths first")
     parser.add_argument("--periodic-lengths", type=float, nargs="+", default=[20.0, 46.0])
@@ -361,6 +410,17 @@ def main(argv=None) -> int:
         if len(periodic):
             fitted = fit_and_separation(periodic)
             results["periodic"] = report("periodic", periodic, fitted)
+            runs = run_table(periodic)
+            with pd.option_context("display.width", 200, "display.precision", 3):
+                print(runs.to_string(index=False))
+            results["periodic"]["runs_table"] = records(runs)
+            if args.periodic_seed_dir:
+                other = run_table(periodic_summary(Path(args.periodic_seed_dir)))
+                pairs = seed_comparison(runs, other)
+                print("\n== periodic rung, second seed against the first")
+                with pd.option_context("display.width", 200, "display.precision", 3):
+                    print(pairs.to_string(index=False))
+                results["periodic"]["seed_comparison"] = records(pairs)
             panels.append(("periodic", periodic, fitted))
             if np.isclose(periodic["size_ratio"], D_BAR_FIT).sum() >= 2:
                 results["periodic"]["fig4"] = figure_four(out, periodic, "periodic")
