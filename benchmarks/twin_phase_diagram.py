@@ -93,14 +93,16 @@ def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.Da
     return summary
 
 
-def run_table(summary: pd.DataFrame) -> pd.DataFrame:
+def run_table(summary: pd.DataFrame, verdicts=None) -> pd.DataFrame:
     """One row per run of a DEM sweep: pair, length, rocks per trial, verdict, the four
     plateaus, and rockrotate's two statistics in units of the control level with their
     intervals: (control - rock_rotate) (mixed at >= 20 %, segregated within +-20 %) and
-    rock_rotate (left - right) (boundary at >= 25 %), read from each run's verdict.json."""
+    rock_rotate (left - right) (boundary at >= 25 %), from each run's verdict.json (or from
+    ``verdicts``, one verdict dictionary per row)."""
     rows = []
-    for row in summary.itertuples():
-        record = json.loads((Path(row.folder) / "verdict.json").read_text())
+    for k, row in enumerate(summary.itertuples()):
+        record = (json.loads((Path(row.folder) / "verdict.json").read_text())
+                  if verdicts is None else verdicts[k])
         decisions = {d["name"]: d for d in record.get("decisions", [])}
         out = {"pair": f"{row.small_mm:g}/{row.large_mm:g}", "size_ratio": row.size_ratio,
                "length_cm": row.length_cm, "rocks": int(row.images) // 2,
@@ -118,6 +120,44 @@ def run_table(summary: pd.DataFrame) -> pd.DataFrame:
     if not rows:
         return pd.DataFrame()
     return pd.DataFrame(rows).sort_values(["size_ratio", "length_cm"]).reset_index(drop=True)
+
+
+def profile_intensity(truth: pd.DataFrame) -> np.ndarray:
+    """Per photograph, the intensity of segregation of the bed's depth profile [-]: the
+    bead-volume small fraction c_i of the photograph's row bands (truth.csv ``bulk_c_r*``,
+    every bead of the slice, not only those against the wall), sqrt(mean (c_i - c)^2) /
+    sqrt(c (1 - c)) with c the mean over the bands holding beads: 0 for the same mixture
+    in every band, 1 for bands of one species each."""
+    bands = truth[sorted(c for c in truth.columns if c.startswith("bulk_c_r"))]
+    c = bands.to_numpy(dtype=float)
+    filled = np.isfinite(c).sum(axis=1)
+    if c.shape[1] < 2 or filled.min() < 2:
+        raise ValueError("truth.csv: the bulk profile needs >= 2 row bands holding beads "
+                         f"per photograph, got {int(filled.min()) if len(c) else 0}")
+    mean = np.nanmean(c, axis=1)
+    spread = np.sqrt(np.nanmean((c - mean[:, None]) ** 2, axis=1))
+    return spread / np.sqrt(mean * (1.0 - mean))
+
+
+def profile_verdicts(summary: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
+    """Every DEM run classified by rockrotate's verdict rules on its bed's depth-profile
+    series (:func:`profile_intensity`) instead of the photographs' I_s: what the bed does,
+    which the photographs' cells may not resolve. Returns summary rows and verdicts."""
+    from rockrotate.classify import classify_series
+    from twin.sweep import summary_row
+
+    rows, verdicts = [], []
+    for row in summary.itertuples():
+        folder = Path(row.folder)
+        truth = pd.read_csv(folder / "truth.csv")
+        table = truth[["trial", "side", "step"]].assign(
+            intensity_of_segregation=profile_intensity(truth))
+        experiment = json.loads((folder / "verdict.json").read_text())["experiment"]
+        record = {**classify_series(table).to_dict(), "experiment": experiment,
+                  "source": "bulk depth profile (truth.csv bulk_c_r*)"}
+        verdicts.append(record)
+        rows.append(summary_row(record, folder, images=len(table), fidelity=row.fidelity))
+    return pd.DataFrame(rows).reindex(columns=summary.columns), verdicts
 
 
 def records(frame: pd.DataFrame) -> list[dict]:
@@ -414,6 +454,15 @@ def main(argv=None) -> int:
             with pd.option_context("display.width", 200, "display.precision", 3):
                 print(runs.to_string(index=False))
             results["periodic"]["runs_table"] = records(runs)
+            profile, verdicts = profile_verdicts(periodic)
+            fitted_profile = fit_and_separation(profile)
+            name = "periodic (bed profile)"
+            results["periodic_profile"] = report(name, profile, fitted_profile)
+            profile_runs = run_table(profile, verdicts)
+            with pd.option_context("display.width", 200, "display.precision", 3):
+                print(profile_runs.to_string(index=False))
+            results["periodic_profile"]["runs_table"] = records(profile_runs)
+            panels.append((name, profile, fitted_profile))
             if args.periodic_seed_dir:
                 other = run_table(periodic_summary(Path(args.periodic_seed_dir)))
                 pairs = seed_comparison(runs, other)

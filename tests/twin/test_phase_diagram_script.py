@@ -67,3 +67,18 @@ def test_seed_comparison_joins_on_pair_and_length(tmp_path):
     assert joined.loc[0, "verdict_seed2"] != "mixed"
     with pytest.raises(ValueError, match="no finished run"):
         script.seed_comparison(first, pd.DataFrame())
+
+
+def test_profile_intensity_of_the_bed_depth_profile():
+    script = _script()
+    truth = pd.DataFrame({"bulk_c_r0": [0.0, 0.5, np.nan, 0.04],
+                          "bulk_c_r1": [0.0, 0.5, 0.0, 0.14],
+                          "bulk_c_r2": [1.0, 0.5, 1.0, 0.61],
+                          "bulk_c_r3": [1.0, 0.5, 1.0, 0.91]})
+    intensity = script.profile_intensity(truth)
+    # Sieved into bands of one species: 1 (an empty band is left out); the same mixture in
+    # every band: 0; a measured sieved 3/5 mm control bed (rows of a periodic run): 0.71.
+    assert intensity[:3] == pytest.approx([1.0, 0.0, 1.0], abs=1e-12)
+    assert intensity[3] == pytest.approx(0.71, abs=0.005)
+    with pytest.raises(ValueError, match="row bands"):
+        script.profile_intensity(truth.assign(bulk_c_r1=np.nan, bulk_c_r2=np.nan))
