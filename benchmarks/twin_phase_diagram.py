@@ -258,16 +258,23 @@ def verdicts_at(summary: pd.DataFrame, length_cm: float) -> dict:
     return {f"{r.small_mm:g}/{r.large_mm:g}": r.verdict for r in rows.itertuples()}
 
 
-def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
+def figure_four(out: Path, summary: pd.DataFrame, rung: str, intensity=None) -> dict:
     """I_s series of three d_bar = 0.6 runs of a rung: mixed, boundary-like, segregated, into
-    ``OUT/fig4_d0.6_<rung>.png``."""
+    ``OUT/fig4_d0.6_<rung>.png``; ``intensity`` (truth table -> series, e.g.
+    :func:`profile_intensity`) replaces truth.csv's photograph I_s."""
+    def read(folder):
+        table = pd.read_csv(Path(folder) / "truth.csv")
+        if intensity is None:
+            return table
+        return table.assign(intensity_of_segregation=intensity(table))
+
     from matplotlib.figure import Figure
     from rockrotate.io.write import write_figure
 
     rows = summary[np.isclose(summary["size_ratio"], D_BAR_FIT)].sort_values("length_cm")
     discord = []
     for row in rows.itertuples():
-        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        table = read(row.folder)
         rr = table[table.trial == "rock_rotate"]
         left = rr[rr.side == "left"]["intensity_of_segregation"].to_numpy()
         right = rr[rr.side == "right"]["intensity_of_segregation"].to_numpy()
@@ -287,7 +294,7 @@ def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
         if row is None:
             axis.set_title(f"{name}: none")
             continue
-        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        table = read(row.folder)
         for (trial, side), group in table.groupby(["trial", "side"]):
             style = "-" if side == "left" else "--"
             colour = "#1f77b4" if trial == "rock_rotate" else "#d62728"
@@ -463,6 +470,9 @@ def main(argv=None) -> int:
                 print(profile_runs.to_string(index=False))
             results["periodic_profile"]["runs_table"] = records(profile_runs)
             panels.append((name, profile, fitted_profile))
+            if np.isclose(profile["size_ratio"], D_BAR_FIT).sum() >= 2:
+                results["periodic_profile"]["fig4"] = figure_four(
+                    out, profile, "periodic_bed_profile", intensity=profile_intensity)
             if args.periodic_seed_dir:
                 other = run_table(periodic_summary(Path(args.periodic_seed_dir)))
                 pairs = seed_comparison(runs, other)
