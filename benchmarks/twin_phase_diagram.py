@@ -10,6 +10,11 @@ by ``twin sweep --fidelity periodic --out DIR``; minutes per run, so they are ru
 one at a time) over Table I pairs and the lengths found there; ``--run-periodic`` runs the
 missing ones of ``--periodic-lengths`` first.
 
+Each periodic run is classified twice: on its photographs (the label images' I_s series in
+truth.csv, the run's own verdict) and on its bed's depth profile (:func:`profile_intensity`
+over truth.csv's ``bulk_c_r*``, every bead of the slice), both by rockrotate's verdict rules;
+``--periodic-seed-dir`` compares a second seed's runs with the first's, run by run.
+
 For each rung: K fitted (:func:`rockrotate.fit.fit_k`) on the d_bar = 0.6 runs only, as the
 paper did; then Eq. 16 with that K classifies every run and the misclassified count is given
 per size ratio (boundary and inconclusive runs are not counted either way). Also: whether each
@@ -19,13 +24,14 @@ mix; Fig. 3: all segregate), and for d_bar = 0.6 the I_s series of a mixed, the 
 left/right-discordant (Fig. 4's boundary) and a segregated run. Last, the continuum with the
 paper's beta, alpha times ``--scales``: how large Eq. 7's constants must be for Figs. 2 and 3.
 
-Writes ``OUT/phase_diagram.png`` (both rungs), ``OUT/fig4_d0.6_<rung>.png``, ``OUT/results.json``,
+Writes ``OUT/phase_diagram.png`` (a panel per rung and verdict), ``OUT/fig4_d0.6_<rung>.png``,
+``OUT/results.json`` (with the per-run tables),
 ``OUT/continuum/summary.csv`` and prints the tables.
 
 Usage::
 
     python benchmarks/twin_phase_diagram.py [--out /tmp/twin-phase-diagram]
-        [--periodic-dir /tmp/ladder/periodic_sweep] [--quick]
+        [--periodic-dir /tmp/s4/periodic_sweep] [--periodic-seed-dir DIR] [--quick]
 """
 from __future__ import annotations
 
