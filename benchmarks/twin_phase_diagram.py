@@ -10,6 +10,11 @@ by ``twin sweep --fidelity periodic --out DIR``; minutes per run, so they are ru
 one at a time) over Table I pairs and the lengths found there; ``--run-periodic`` runs the
 missing ones of ``--periodic-lengths`` first.
 
+Each periodic run is classified twice: on its photographs (the label images' I_s series in
+truth.csv, the run's own verdict) and on its bed's depth profile (:func:`profile_intensity`
+over truth.csv's ``bulk_c_r*``, every bead of the slice), both by rockrotate's verdict rules;
+``--periodic-seed-dir`` compares a second seed's runs with the first's, run by run.
+
 For each rung: K fitted (:func:`rockrotate.fit.fit_k`) on the d_bar = 0.6 runs only, as the
 paper did; then Eq. 16 with that K classifies every run and the misclassified count is given
 per size ratio (boundary and inconclusive runs are not counted either way). Also: whether each
@@ -19,13 +24,14 @@ mix; Fig. 3: all segregate), and for d_bar = 0.6 the I_s series of a mixed, the 
 left/right-discordant (Fig. 4's boundary) and a segregated run. Last, the continuum with the
 paper's beta, alpha times ``--scales``: how large Eq. 7's constants must be for Figs. 2 and 3.
 
-Writes ``OUT/phase_diagram.png`` (both rungs), ``OUT/fig4_d0.6_<rung>.png``, ``OUT/results.json``,
+Writes ``OUT/phase_diagram.png`` (a panel per rung and verdict), ``OUT/fig4_d0.6_<rung>.png``,
+``OUT/results.json`` (with the per-run tables),
 ``OUT/continuum/summary.csv`` and prints the tables.
 
 Usage::
 
     python benchmarks/twin_phase_diagram.py [--out /tmp/twin-phase-diagram]
-        [--periodic-dir /tmp/ladder/periodic_sweep] [--quick]
+        [--periodic-dir /tmp/s4/periodic_sweep] [--periodic-seed-dir DIR] [--quick]
 """
 from __future__ import annotations
 
@@ -91,6 +97,92 @@ def periodic_summary(folder: Path, *, run_lengths=None, rocks: int = 8) -> pd.Da
                                                                           "source"])
     write_csv(folder / "summary_all.csv", summary)
     return summary
+
+
+def run_table(summary: pd.DataFrame, verdicts=None) -> pd.DataFrame:
+    """One row per run of a DEM sweep: pair, length, rocks per trial, verdict, the four
+    plateaus, and rockrotate's two statistics in units of the control level with their
+    intervals: (control - rock_rotate) (mixed at >= 20 %, segregated within +-20 %) and
+    rock_rotate (left - right) (boundary at >= 25 %), from each run's verdict.json (or from
+    ``verdicts``, one verdict dictionary per row)."""
+    rows = []
+    for k, row in enumerate(summary.itertuples()):
+        record = (json.loads((Path(row.folder) / "verdict.json").read_text())
+                  if verdicts is None else verdicts[k])
+        decisions = {d["name"]: d for d in record.get("decisions", [])}
+        out = {"pair": f"{row.small_mm:g}/{row.large_mm:g}", "size_ratio": row.size_ratio,
+               "length_cm": row.length_cm, "rocks": int(row.images) // 2,
+               "verdict": row.verdict}
+        for trial in ("rock_rotate", "control"):
+            for side in ("left", "right"):
+                out[f"{'rr' if trial == 'rock_rotate' else 'ctl'}_{side}"] = getattr(
+                    row, f"plateau_{trial}_{side}")
+        for name, key in (("mixed", "ctl_minus_rr"), ("boundary", "left_minus_right")):
+            d = decisions.get(name)
+            out[key] = None if d is None else d["statistic"]
+            out[f"{key}_lo"], out[f"{key}_hi"] = ((None, None) if d is None
+                                                  else d["statistic_interval"])
+        rows.append(out)
+    if not rows:
+        return pd.DataFrame()
+    return pd.DataFrame(rows).sort_values(["size_ratio", "length_cm"]).reset_index(drop=True)
+
+
+def profile_intensity(truth: pd.DataFrame) -> np.ndarray:
+    """Per photograph, the intensity of segregation of the bed's depth profile [-]: the
+    bead-volume small fraction c_i of the photograph's row bands (truth.csv ``bulk_c_r*``,
+    every bead of the slice, not only those against the wall), sqrt(mean (c_i - c)^2) /
+    sqrt(c (1 - c)) with c the mean over the bands holding beads: 0 for the same mixture
+    in every band, 1 for bands of one species each."""
+    bands = truth[sorted(c for c in truth.columns if c.startswith("bulk_c_r"))]
+    c = bands.to_numpy(dtype=float)
+    filled = np.isfinite(c).sum(axis=1)
+    if c.shape[1] < 2 or filled.min() < 2:
+        raise ValueError("truth.csv: the bulk profile needs >= 2 row bands holding beads "
+                         f"per photograph, got {int(filled.min()) if len(c) else 0}")
+    mean = np.nanmean(c, axis=1)
+    spread = np.sqrt(np.nanmean((c - mean[:, None]) ** 2, axis=1))
+    return spread / np.sqrt(mean * (1.0 - mean))
+
+
+def profile_verdicts(summary: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
+    """Every DEM run classified by rockrotate's verdict rules on its bed's depth-profile
+    series (:func:`profile_intensity`) instead of the photographs' I_s: what the bed does,
+    which the photographs' cells may not resolve. Returns summary rows and verdicts."""
+    from rockrotate.classify import classify_series
+    from twin.sweep import summary_row
+
+    rows, verdicts = [], []
+    for row in summary.itertuples():
+        folder = Path(row.folder)
+        truth = pd.read_csv(folder / "truth.csv")
+        table = truth[["trial", "side", "step"]].assign(
+            intensity_of_segregation=profile_intensity(truth))
+        experiment = json.loads((folder / "verdict.json").read_text())["experiment"]
+        record = {**classify_series(table).to_dict(), "experiment": experiment,
+                  "source": "bulk depth profile (truth.csv bulk_c_r*)"}
+        verdicts.append(record)
+        rows.append(summary_row(record, folder, images=len(table), fidelity=row.fidelity))
+    return pd.DataFrame(rows).reindex(columns=summary.columns), verdicts
+
+
+def records(frame: pd.DataFrame) -> list[dict]:
+    """A frame's rows for results.json (missing values as null: JSON has no NaN)."""
+    return frame.astype(object).where(frame.notna(), None).to_dict(orient="records")
+
+
+def seed_comparison(first: pd.DataFrame, second: pd.DataFrame) -> pd.DataFrame:
+    """The runs of two seeds side by side (joined on pair and length; :func:`run_table`
+    frames): verdicts and both statistics, to read one seed's figures against the other's."""
+    if first.empty or second.empty:
+        raise ValueError("--periodic-seed-dir: no finished run there or in --periodic-dir")
+    keep = ["pair", "length_cm", "rocks", "verdict", "ctl_minus_rr", "left_minus_right"]
+    joined = first[keep].merge(second[keep], on=["pair", "length_cm"],
+                               suffixes=("_seed1", "_seed2"))
+    if joined.empty:
+        raise ValueError("--periodic-seed-dir: no run there matches a run of --periodic-dir "
+                         "(same pair and length)")
+    return joined
 
 
 def separation(frame: pd.DataFrame, k: float) -> list[dict]:
@@ -172,16 +264,23 @@ def verdicts_at(summary: pd.DataFrame, length_cm: float) -> dict:
     return {f"{r.small_mm:g}/{r.large_mm:g}": r.verdict for r in rows.itertuples()}
 
 
-def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
+def figure_four(out: Path, summary: pd.DataFrame, rung: str, intensity=None) -> dict:
     """I_s series of three d_bar = 0.6 runs of a rung: mixed, boundary-like, segregated, into
-    ``OUT/fig4_d0.6_<rung>.png``."""
+    ``OUT/fig4_d0.6_<rung>.png``; ``intensity`` (truth table -> series, e.g.
+    :func:`profile_intensity`) replaces truth.csv's photograph I_s."""
+    def read(folder):
+        table = pd.read_csv(Path(folder) / "truth.csv")
+        if intensity is None:
+            return table
+        return table.assign(intensity_of_segregation=intensity(table))
+
     from matplotlib.figure import Figure
     from rockrotate.io.write import write_figure
 
     rows = summary[np.isclose(summary["size_ratio"], D_BAR_FIT)].sort_values("length_cm")
     discord = []
     for row in rows.itertuples():
-        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        table = read(row.folder)
         rr = table[table.trial == "rock_rotate"]
         left = rr[rr.side == "left"]["intensity_of_segregation"].to_numpy()
         right = rr[rr.side == "right"]["intensity_of_segregation"].to_numpy()
@@ -201,7 +300,7 @@ def figure_four(out: Path, summary: pd.DataFrame, rung: str) -> dict:
         if row is None:
             axis.set_title(f"{name}: none")
             continue
-        table = pd.read_csv(Path(row.folder) / "truth.csv")
+        table = read(row.folder)
         for (trial, side), group in table.groupby(["trial", "side"]):
             style = "-" if side == "left" else "--"
             colour = "#1f77b4" if trial == "rock_rotate" else "#d62728"
@@ -319,6 +418,9 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="Table I timing repeats")
     parser.add_argument("--periodic-dir", default=None,
                         help="periodic sweep folder (twin sweep --fidelity periodic --out DIR)")
+    parser.add_argument("--periodic-seed-dir", default=None,
+                        help="a second periodic sweep folder of the same runs at another "
+                        "seed (twin sweep --seed 2): compared run by run, not in the fit")
     parser.add_argument("--run-periodic", action="store_true",
                         help="run the missing periodic runs at --periodic-lengths first")
     parser.add_argument("--periodic-lengths", type=float, nargs="+", default=[20.0, 46.0])
@@ -361,6 +463,29 @@ def main(argv=None) -> int:
         if len(periodic):
             fitted = fit_and_separation(periodic)
             results["periodic"] = report("periodic", periodic, fitted)
+            runs = run_table(periodic)
+            with pd.option_context("display.width", 200, "display.precision", 3):
+                print(runs.to_string(index=False))
+            results["periodic"]["runs_table"] = records(runs)
+            profile, verdicts = profile_verdicts(periodic)
+            fitted_profile = fit_and_separation(profile)
+            name = "periodic (bed profile)"
+            results["periodic_profile"] = report(name, profile, fitted_profile)
+            profile_runs = run_table(profile, verdicts)
+            with pd.option_context("display.width", 200, "display.precision", 3):
+                print(profile_runs.to_string(index=False))
+            results["periodic_profile"]["runs_table"] = records(profile_runs)
+            panels.append((name, profile, fitted_profile))
+            if np.isclose(profile["size_ratio"], D_BAR_FIT).sum() >= 2:
+                results["periodic_profile"]["fig4"] = figure_four(
+                    out, profile, "periodic_bed_profile", intensity=profile_intensity)
+            if args.periodic_seed_dir:
+                other = run_table(periodic_summary(Path(args.periodic_seed_dir)))
+                pairs = seed_comparison(runs, other)
+                print("\n== periodic rung, second seed against the first")
+                with pd.option_context("display.width", 200, "display.precision", 3):
+                    print(pairs.to_string(index=False))
+                results["periodic"]["seed_comparison"] = records(pairs)
             panels.append(("periodic", periodic, fitted))
             if np.isclose(periodic["size_ratio"], D_BAR_FIT).sum() >= 2:
                 results["periodic"]["fig4"] = figure_four(out, periodic, "periodic")
