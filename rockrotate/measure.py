@@ -415,7 +415,8 @@ def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
 
 
 def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
-    """Make A the colour of the smaller beads (median lit-face area in a few tube windows)."""
+    """Make A the colour of the smaller beads (lit-face median times pixels per face in a few
+    tube windows)."""
     return _size_check(model, prepared)[0]
 
 
