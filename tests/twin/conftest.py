@@ -9,6 +9,26 @@ from twin.scenes import REFERENCE_MATERIAL
 
 
 @pytest.fixture(scope="session")
+def benchmark_script():
+    """benchmark_script(name) -> the module ``benchmarks/<name>.py`` (a script, not a
+    package: loaded by path), loaded once per session."""
+    import importlib.util
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[2] / "benchmarks"
+    cache = {}
+
+    def load(name):
+        if name not in cache:
+            spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            cache[name] = module
+        return cache[name]
+    return load
+
+
+@pytest.fixture(scope="session")
 def collision():
     """collision(case, dt=..., speed=..., restitution=...) -> result dict, memoised."""
     from twin.commands.collide import run_collision

@@ -1,5 +1,4 @@
 """benchmarks/twin_phase_diagram.py: the per-run table of a DEM sweep and the seed comparison."""
-import importlib.util
 import json
 from pathlib import Path
 
@@ -12,12 +11,9 @@ from twin.experiments import ExperimentSpec
 from twin.sweep import summary_row
 
 
-def _script():
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "twin_phase_diagram.py"
-    spec = importlib.util.spec_from_file_location("twin_phase_diagram", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture
+def script(benchmark_script):
+    return benchmark_script("twin_phase_diagram")
 
 
 def _run(folder: Path, length_cm: float, rr_level: float, *, rocks: int = 12, seed: int = 0):
@@ -38,8 +34,7 @@ def _run(folder: Path, length_cm: float, rr_level: float, *, rocks: int = 12, se
     return summary_row(record, folder, images=len(table), fidelity="periodic")
 
 
-def test_run_table_reads_the_verdict_statistics_and_rocks(tmp_path):
-    script = _script()
+def test_run_table_reads_the_verdict_statistics_and_rocks(script, tmp_path):
     summary = pd.DataFrame([_run(tmp_path / "a", 46.0, 0.40),
                             _run(tmp_path / "b", 10.0, 0.20, rocks=8)])
     runs = script.run_table(summary)
@@ -56,8 +51,7 @@ def test_run_table_reads_the_verdict_statistics_and_rocks(tmp_path):
     json.dumps(script.records(runs), allow_nan=False)  # results.json refuses NaN
 
 
-def test_seed_comparison_joins_on_pair_and_length(tmp_path):
-    script = _script()
+def test_seed_comparison_joins_on_pair_and_length(script, tmp_path):
     first = script.run_table(pd.DataFrame([_run(tmp_path / "a", 10.0, 0.20),
                                            _run(tmp_path / "b", 46.0, 0.40)]))
     second = script.run_table(pd.DataFrame([_run(tmp_path / "c", 10.0, 0.38, seed=1)]))
@@ -69,8 +63,7 @@ def test_seed_comparison_joins_on_pair_and_length(tmp_path):
         script.seed_comparison(first, pd.DataFrame())
 
 
-def test_profile_intensity_of_the_bed_depth_profile():
-    script = _script()
+def test_profile_intensity_of_the_bed_depth_profile(script):
     truth = pd.DataFrame({"bulk_c_r0": [0.0, 0.5, np.nan, 0.04],
                           "bulk_c_r1": [0.0, 0.5, 0.0, 0.14],
                           "bulk_c_r2": [1.0, 0.5, 1.0, 0.61],

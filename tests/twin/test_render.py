@@ -345,25 +345,14 @@ def test_closed_loop_low_contrast_scene():
     assert abs(error) <= 0.02
 
 
-def _closed_loop_module():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "closed_loop.py"
-    spec = importlib.util.spec_from_file_location("closed_loop", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["mixed-5px-tilted", "segregated"])
-def test_analyze_on_twin_folders_recovers_true_is_and_verdict(case, tmp_path):
+def test_analyze_on_twin_folders_recovers_true_is_and_verdict(case, tmp_path, benchmark_script):
     # Issue 5's closed loop at the experiment level (benchmarks/closed_loop.py): a twin
     # folder through `rockrotate analyze`'s pipeline, every photograph within 0.02 of its
     # label image's I_s and the truth series' verdict. The sample's own settings ("mixed",
     # 3 px/mm) are checked in the default run by tests/test_sample_data.py.
-    run = _closed_loop_module().run_case(case, tmp_path)
+    run = benchmark_script("closed_loop").run_case(case, tmp_path)
     summary = run["summary"]
     assert summary["measured"] == summary["photographs"] > 0
     assert summary["max_abs_dIs"] <= 0.02, summary
