@@ -204,7 +204,11 @@ def _read_raw(path: Path, data: bytes) -> NDArray:
                               f"pip install 'rockrotate[raw]'") from None
     try:
         with rawpy.imread(str(path)) as raw:
-            rgb = raw.postprocess(use_camera_wb=True, output_bps=16, no_auto_bright=True)
+            # the sRGB curve (LibRaw's default is BT.709's: the colour model linearises every
+            # pixel as sRGB), and the file's white level kept (LibRaw would otherwise take a
+            # frame's own maximum above 75 % of it, so frames of one series would differ)
+            rgb = raw.postprocess(use_camera_wb=True, output_bps=16, no_auto_bright=True,
+                                  gamma=(2.4, 12.92), adjust_maximum_thr=0.0)
     except Exception as error:  # rawpy raises its own LibRawError family
         raise RockrotateError(f"{path}: not a readable RAW file ({type(error).__name__})") from None
     return np.ascontiguousarray(rgb)
