@@ -39,6 +39,7 @@ RUN_MIN = 16                      # rows and columns this long or longer use the
 LABEL_MASK = 3
 DISC_FLAG = 4
 HIGHLIGHT_FLAG = 8
+CLIPPED = 16                      # a label run's mark of a clipped pixel (_clipped_label)
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="always")
@@ -53,7 +54,8 @@ def _lut_index(acc, o1, o2, o3, s):
 
 @njit(**JIT)
 def _bin_label(acc, lut, o1, o2, o3, s):
-    """LUT label of a packed sum ``acc`` (:func:`_lut_index`); 0 for a clipped pixel."""
+    """LUT label of a packed sum ``acc`` (:func:`_lut_index`); 0 for a clipped pixel (the
+    table cannot say; :func:`_clipped_label` decides it from its surroundings)."""
     if acc >= SAT_FLAG:
         return 0
     return lut[_lut_index(acc, o1, o2, o3, s)]
@@ -151,6 +153,39 @@ def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
     return 0
 
 
+@njit(nogil=True, cache=True, error_model="numpy", inline="never")
+def _clipped_label(img, row, col, packed, lut, o1, o2, o3, s, d):
+    """Label of a clipped pixel (a channel at full scale: no colour to read): the bead
+    colour that encloses it - in at least three of the four axis directions the first
+    unclipped pixel ``d`` or ``2 d`` px away is that colour (a dark colour's dim shading
+    counting as it), and in none the other colour -, else 0. A specular highlight that
+    clips is inside its bead; a glare band across the wall, longer than ``2 d``, is not
+    enclosed along its length and stays neither."""
+    h = img.shape[0]
+    w = img.shape[1]
+    hits_a = 0
+    hits_b = 0
+    for n in range(4):
+        for ring in range(1, 3):
+            r, c = _probe(row, col, n, ring * d)
+            if not (0 <= r < h and 0 <= c < w):
+                break
+            acc = _pixel_sum(img, packed, r, c)
+            if acc >= SAT_FLAG:
+                continue
+            e = lut[_lut_index(acc, o1, o2, o3, s)]
+            if e < HIGHLIGHT_FLAG:
+                label = e & LABEL_MASK
+                hits_a += label == 1
+                hits_b += label == 2
+            break
+    if hits_a >= 3 and hits_b == 0:
+        return 1
+    if hits_b >= 3 and hits_a == 0:
+        return 2
+    return 0
+
+
 @njit(**JIT)
 def _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stop):
     """Length of the run of tube pixels from column ``j`` on that sample image row ``row``
@@ -173,11 +208,15 @@ def _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, stop):
 
 
 @njit(**JIT)
-def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3, t0, pitch):
-    """Pixels of A and B among ``pixels[col + t0:col + k:pitch]`` (one image row), tube
-    columns from ``j`` (the hot loop: no labels, no context rule)."""
+def _count_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, t0, pitch, d):
+    """Pixels of A and B among ``img[row, col + t0:col + k:pitch]``, tube columns from
+    ``j`` (the hot loop: no labels, no context rule; clipped pixels by
+    :func:`_clipped_label` with probes ``d`` px long, in a second pass when the run has
+    any)."""
+    pixels = img[row]
     n_a = 0
     n_b = 0
+    n_clipped = 0
     p0 = packed[0]
     p1 = packed[1]
     p2 = packed[2]
@@ -187,9 +226,19 @@ def _count_run(pixels, packed, lut, shift, col, j, k, o1, o2, o3, t0, pitch):
         c = col + t
         acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
         label = lut[_lut_index(acc, o1, o2, o3, shift[j + t])]
-        label = label if acc < SAT_FLAG else 0
+        clipped = acc >= SAT_FLAG
+        label = label if not clipped else 0
         n_a += label & 1
         n_b += label >> 1
+        n_clipped += clipped
+    if n_clipped > 0:
+        for u in range((k - t0 + pitch - 1) // pitch):
+            t = t0 + u * pitch
+            if _pixel_sum(img, packed, row, col + t) >= SAT_FLAG:
+                label = _clipped_label(img, row, col + t, packed, lut, o1, o2, o3,
+                                       shift[j + t], d)
+                n_a += label & 1
+                n_b += label >> 1
     return n_a, n_b
 
 
@@ -211,10 +260,14 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
         c = col + t
         acc = p0[pixels[c, 0]] + p1[pixels[c, 1]] + p2[pixels[c, 2]]
         label = lut[_lut_index(acc, o1, o2, o3, sh[t])]
-        labs[t] = label if acc < SAT_FLAG else 0
+        labs[t] = label if acc < SAT_FLAG else CLIPPED
         bright[t] = ((acc & FIELD_MASK) + o3 - sh[t]) * inv_fix_w + w_lo
     # ... then the dark-bead context rule on the pixels left at 0, and the dark-disc rule on
     # the flagged ones (both read the table's entries, not the labels being written)
+    for t in range(k):
+        if labs[t] == CLIPPED:
+            labs[t] = _clipped_label(img, row, col + t, packed, lut, o1, o2, o3, sh[t],
+                                     context[2])
     if context[0] > 0:
         for t in range(k):
             if labs[t] == 0:
@@ -285,7 +338,9 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
         least ``w_min`` (fixed-point bins, as the third field plus its offset) becomes
         ``label`` when at least three of the four pixels ``distance`` px away (left, right,
         up, down) are ``label`` (a highlight on a dark bead is surrounded by the bead);
-        label 0 disables this.
+        label 0 disables this. ``distance`` is also the probe of the clipped-pixel rule
+        (:func:`_clipped_label`, always on: a clipped pixel takes the bead colour that
+        encloses it).
     pitch : int >= 1
         Counting lattice [px]: only tube pixels with ``i % pitch == j % pitch == pitch // 2``
         are counted (a systematic point count of the areas; 1 counts every pixel). The label
@@ -389,8 +444,8 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
                                       context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo,
                                       t0, pitch)
                 else:
-                    n_ab = _count_run(img[row], packed, lut, shift, col, j, k, o1, o2, o3,
-                                      t0, pitch)
+                    n_ab = _count_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                      t0, pitch, context[2])
                 counts[cell, 0] += n_ab[0]
                 counts[cell, 1] += n_ab[1]
                 j += k

@@ -254,7 +254,9 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     shape = tube.shape if labels else (1, 1)
     out = np.zeros(shape, dtype=np.uint8)
     bright = np.zeros(shape, dtype=np.float32)
-    context = np.zeros(3, dtype=np.int64)
+    # [dark label, its highlights' brightness, probe distance]: the label 0 switches the
+    # dark-bead rules off; the distance also serves the clipped-pixel rule
+    context = np.array([0, 0, int(model.context_px or CONTEXT_PX)], dtype=np.int64)
     if model.dark_floor is not None:
         # same-hue pair (e.g. black and white): highlights on the dark beads by context
         context = np.array([int(model.dark_floor[0]),
@@ -314,7 +316,7 @@ def _packed_tables(bits: int, axes: tuple, order: str = "rgb"):
     for row, channel in enumerate(order):
         f1, f2, f3 = (np.asarray(v, dtype=np.int64) + bias for v in terms[channel])
         packed[row] = (f1 << 2 * FIELD_BITS) | (f2 << FIELD_BITS) | f3
-    packed[:, -1] += SAT_FLAG   # a clipped value: the pixel is neither
+    packed[:, -1] += SAT_FLAG   # a clipped value: decided by its surroundings
     offsets = np.array([int(round(-u_lo * u_scale * one)) - 3 * bias,
                         int(round(-u_lo * u_scale * one)) - 3 * bias,
                         int(round(-w_lo * w_scale * one)) - 3 * bias], dtype=np.int64)

@@ -34,8 +34,10 @@ other colour) explains it better than its hue's bead colour does (that colour's 
 density times a flat density over its shading), unless it is a blend of the two bead colours
 (an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
 white light (a highlight). With hues too alike (black and white, say) each pixel takes the
-class of largest posterior mass. Clipped pixels are neither, and so are pixels that a flat
-surface's component explains better than the bead colour they would take.
+class of largest posterior mass. Pixels that a flat surface's component explains better than
+the bead colour they would take are neither. A clipped pixel (a channel at full scale) has no
+colour to read: it takes the bead colour that encloses it (a specular highlight inside its
+bead), else it is neither (a glare band, ``kernels._clipped_label``).
 
 A dark colour (black) has a rim as dark as a void or as the shadowed layer of light beads
 behind the wall layer, and its highlights are as bright as a light colour's blurred edge.

@@ -29,7 +29,7 @@ def scene():
     """A random photograph with bead-like patches (some channels clipped) and a LUT."""
     rng = np.random.default_rng(7)
     img = rng.integers(0, 256, (90, 130, 3)).astype(np.uint8)
-    img[rng.random((90, 130)) < 0.02] = 255     # clipped pixels are neither
+    img[rng.random((90, 130)) < 0.02] = 255     # clipped: an enclosing colour's, or neither
     # smooth patches so that the dark-bead context rule finds labelled neighbours
     img[::2, ::2] = img[1::2, 1::2]
     lut = rng.integers(0, 3, (N_U, N_U, N_W)).astype(np.uint8)
@@ -83,6 +83,27 @@ def _oracle(img, lut, tube, grid, context, pitch=1):
                    for dr, dc in ((0, -d), (0, d), (-d, 0), (d, 0)))
         rule = (labels == 0) & (acc < SAT_FLAG) & (f3 >= w_min) & (hits >= 3)
         labels = np.where(rule, want, labels)
+    # a clipped pixel takes the colour that encloses it: in >= 3 of the 4 axis directions the
+    # first unclipped pixel d or 2 d away (the direction ends at the image edge) has that
+    # colour, and in none the other
+    hits = np.zeros((3, *labels.shape), np.int64)
+    for dr, dc in ((0, -1), (0, 1), (-1, 0), (1, 0)):
+        found = np.zeros(labels.shape, np.int64)
+        done = np.zeros(labels.shape, bool)
+        for ring in (1, 2):
+            r, cc = row + dr * ring * d, col + dc * ring * d
+            done |= ~((r >= 0) & (r < img.shape[0]) & (cc >= 0) & (cc < img.shape[1]))
+            lab_p, acc_p, _ = label_at(r, cc)
+            take = ~done & (acc_p < SAT_FLAG)
+            found = np.where(take, lab_p, found)
+            done |= take
+        for k in (1, 2):
+            hits[k] += found == k
+    enclosed = np.where((hits[1] >= 3) & (hits[2] == 0), 1,
+                        np.where((hits[2] >= 3) & (hits[1] == 0), 2, 0))
+    clipped = acc >= SAT_FLAG
+    assert 0 < (clipped & (enclosed > 0)).sum() < clipped.sum()  # the scene tests both ways
+    labels = np.where(clipped, enclosed, labels)
     labels = np.where(inside, labels, 0).astype(np.uint8)
     row_cell, col_cell = cell_index(tube.shape, grid)
     lattice = np.zeros(labels.shape, bool)

@@ -56,14 +56,18 @@ CAMERAS = {
 #: and still reads black there (0.204 -> 0.063; after the shorter colour fit, which read
 #: white as black's highlight there, 0.367; with white weighed as one colour 0.046 (bottom),
 #: other seeds 0.032, 0.050; with the true tube 0.031 on bottom: 12,000 px of the layer
-#: behind read black, 75 % of them within 3 px of a black bead, against 106,000 black).
+#: behind read black, 75 % of them within 3 px of a black bead, against 106,000 black;
+#: with clipped highlights given to their bead, session 5, 0.041: the white beads' 6,200
+#: clipped pixels on "bottom" count as white again). Removing the 12,000 px (a test oracle)
+#: would leave -0.0047; no reach of the dark-disc rule found so far serves both this and the
+#: painter's black beads, whose lit faces sit off-centre and need about twice the reach.
 #: Each known failure carries a ceiling just above its measured error: the test fails outright
 #: above it (a strict xfail would hide a regression - the shorter colour fit once took
 #: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
 #: fails when the setting meets the gate (then remove it here).
 KNOWN_FAILURES = {
-    "black_white": (0.05, "0.046 (bottom): the layer behind, beside the small black beads, "
-                          "reads black"),
+    "black_white": (0.045, "0.041 (bottom): the layer behind, beside the small black beads, "
+                           "reads black"),
 }
 
 
