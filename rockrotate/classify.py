@@ -13,7 +13,14 @@ against a practical margin measured in units of the control plateau (the segrega
    inconclusive if it is at least the margin but not significant;
 3. **mixed** if control - rock_rotate is significantly > 0 and at least ``relative_margin``;
 4. **segregated** if the whole interval of control - rock_rotate lies inside
-   +-``relative_margin`` (two one-sided tests);
+   +-``relative_margin`` (two one-sided tests) *and* the control segregated: control -
+   ``mixed_level`` (the I_s of the mixed fill, when the rules are given one) is
+   significantly > 0 and at least ``control_margin``; inconclusive otherwise. The paper's
+   "segregated" is rock_rotate segregating as far as the control does, which presumes a
+   control that segregated: two trials that both stayed near the mixed start are
+   indistinguishable too. Without a mixed level the check is not made (the reasons say
+   so): the photographs after the rocks cannot tell the two apart, since in a segregating
+   tube the first rock already segregates;
 5. otherwise **inconclusive**, with the reason.
 
 Effect claims (drift, boundary, mixed) use ``VerdictRules.confidence`` (0.99) intervals and
@@ -343,7 +350,29 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
                        f"{_pct(conf_eq)} interval {_pct(segregated.statistic_interval[0])} to "
                        f"{_pct(segregated.statistic_interval[1])} lies within "
                        f"+-{_pct(margin)}")
-        return result("segregated", reference)
+        # A control that never left the mixed start is "indistinguishable" too: with a
+        # mixed level, the verdict needs evidence that the control segregated.
+        if rules.mixed_level is None:
+            reasons.append("whether the control segregated was not checked (the rules have "
+                           "no mixed_level, the I_s of the mixed fill)")
+            return result("segregated", reference)
+        level = float(rules.mixed_level)
+        margin_c = rules.control_margin
+        start = Estimate(value=level, uncertainty=0.0, dof=math.inf)
+        rise = _decide("control_segregated", "control - mixed level", _difference(ctrl, start),
+                       reference, margin_c, "control segregated when the interval is above 0 "
+                       "and statistic >= threshold", lambda s, lo, hi: lo > 0 and s >= margin_c,
+                       conf)
+        decisions.append(rise)
+        text = (f"control {ctrl.value:.3f} +- {ctrl.uncertainty:.3f} against the mixed level "
+                f"{level:.3f}: control - mixed = {_statistic_text(rise, conf)}, margin "
+                f"{_pct(margin_c)}")
+        if rise.passed:
+            reasons.append(f"the control segregated: {text}")
+            return result("segregated", reference)
+        reasons.append(f"but the control has not shown that it segregated, so 'both "
+                       f"segregated' cannot be told from 'neither did': {text}")
+        return result("inconclusive", reference)
     if mixed.statistic_interval[1] < -margin:
         reasons.append(f"rock_rotate is clearly above control, which the rules do not "
                        f"cover: {text}")

@@ -199,6 +199,23 @@ class VerdictRules:
         A plateau whose fitted linear drift over its window exceeds ``max_drift *
         reference`` significantly has not equilibrated [-]; 0.25, the same scale as the
         decision margin, so a drift that could flip a decision makes it inconclusive.
+    control_margin : float
+        "Segregated" means rock_rotate segregates as far as the control does, which presumes
+        that the control segregated: given ``mixed_level``, the control plateau must lie
+        significantly (``confidence``) above it, by at least ``control_margin * reference``
+        [-]; otherwise the verdict is inconclusive. 0.2, the ``relative_margin``: a control
+        rises from the mixed start by the drop a mixed tube shows below the control (a
+        random mixture's finite-cell floor lies ~35-70 % below the segregated level, see
+        ``relative_margin``), so a control within a fifth of its own level of the mixed
+        start has not shown that it segregated.
+    mixed_level : float or None
+        I_s of the well-mixed fill on the experiment's grid and camera [-], measured on a
+        photograph of the tube before its first rock (the same cells and rules as every
+        other photograph); taken as exact. None (default): whether the control segregated
+        is not checked, and a "segregated" verdict says so. The photographs after the rocks
+        cannot stand in for it: in a segregating tube the first rock already segregates
+        (t_s < t_f), so a flat control series at the rock_rotate level looks the same
+        whether both trials segregated in their first leg or neither ever did.
     """
 
     confidence: float = 0.99
@@ -209,15 +226,21 @@ class VerdictRules:
     min_plateau_steps: int = 4
     max_truncation_fraction: float = 0.5
     max_drift: float = 0.25
+    control_margin: float = 0.2
+    mixed_level: float | None = None
 
     def __post_init__(self):
         _check("confidence", self.confidence, 0.5 < self.confidence < 1.0, "in (0.5, 1)")
         _check("equivalence_confidence", self.equivalence_confidence,
                0.5 < self.equivalence_confidence < 1.0, "in (0.5, 1)")
-        for key in ("relative_margin", "boundary_margin", "max_drift"):
+        for key in ("relative_margin", "boundary_margin", "max_drift", "control_margin"):
             value = getattr(self, key)
             _check(key, value, 0.0 < value < 1.0, "in (0, 1)")
         _check("min_reference", self.min_reference, self.min_reference > 0.0, "> 0")
+        if self.mixed_level is not None:
+            _check("mixed_level", self.mixed_level,
+                   isinstance(self.mixed_level, (int, float)) and 0.0 <= self.mixed_level
+                   <= 1.0, "None or in [0, 1]")
         _check("min_plateau_steps", self.min_plateau_steps,
                isinstance(self.min_plateau_steps, int) and self.min_plateau_steps >= 3, ">= 3")
         _check("max_truncation_fraction", self.max_truncation_fraction,

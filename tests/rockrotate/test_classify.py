@@ -127,3 +127,57 @@ def test_confident_wrong_calls_on_very_noisy_experiments_are_rare():
                 not in (case, "inconclusive")
                 for case, levels in CASES.items() for s in range(100, 160))
     assert wrong <= 12
+
+
+
+def test_segregated_needs_a_control_that_segregated():
+    # Both trials stay at the mixed start (0.35: one-bead cells read high even when mixed):
+    # indistinguishable, but given the fill's I_s (0.34) neither has segregated.
+    table = experiment_table((0.35, 0.35, 0.36, 0.36), start=0.35, noise=0.01)
+    unchecked = classify_series(table)
+    assert unchecked.verdict == "segregated"
+    assert any("was not checked" in r for r in unchecked.reasons)
+    assert unchecked.decision("control_segregated") is None
+    verdict = classify_series(table, rules=VerdictRules(mixed_level=0.34))
+    assert verdict.verdict == "inconclusive", verdict.reasons
+    assert verdict.decision("segregated").passed
+    rise = verdict.decision("control_segregated")
+    assert not rise.passed and abs(rise.statistic) < VerdictRules().control_margin
+    assert any("has not shown that it segregated" in r for r in verdict.reasons)
+
+
+@pytest.mark.parametrize("level, expected", [(0.30, "segregated"), (0.34, "inconclusive")])
+def test_control_must_rise_by_the_margin(level, expected):
+    # Control 0.40 against a mixed fill of 0.30 (+25 % of its level, margin 20 %) or 0.34
+    # (+15 %): with noise 0.005 both rises are significant; only the first reaches the margin.
+    table = experiment_table((0.40, 0.40, 0.40, 0.40), start=0.30, noise=0.005)
+    verdict = classify_series(table, rules=VerdictRules(mixed_level=level))
+    assert verdict.verdict == expected, verdict.reasons
+    rise = verdict.decision("control_segregated")
+    assert rise.statistic_interval[0] > 0
+    assert rise.statistic == pytest.approx((0.40 - level) / 0.40, abs=0.03)
+
+
+def test_control_that_segregated_in_its_first_rock_stays_segregated():
+    # A long tube segregates in its first rock (every photograph at the plateau): with the
+    # fill's I_s (0.1) the control's rise is evident; a fill level as high as the control's
+    # plateau is not, and the noise-free continuum series obeys the same rule exactly.
+    table = experiment_table(CASES["segregated"], start=0.40, noise=0.01)
+    verdict = classify_series(table, rules=VerdictRules(mixed_level=0.1))
+    assert verdict.verdict == "segregated", verdict.reasons
+    assert verdict.decision("control_segregated").statistic == pytest.approx(0.75, abs=0.03)
+    assert any("mixed level 0.100" in r for r in verdict.reasons)
+    assert classify_series(table, rules=VerdictRules(mixed_level=0.38)).verdict == \
+        "inconclusive"
+    exact = experiment_table(CASES["segregated"], noise=0.0)
+    for level, expected in ((0.32, "segregated"), (0.33, "inconclusive")):
+        # control plateau (0.40 + 0.41) / 2 = 0.405: 0.8 x 0.405 = 0.324 is the margin
+        rules = VerdictRules(mixed_level=level)
+        assert classify_series(exact, rules=rules).verdict == expected
+
+
+def test_control_rule_settings_are_checked():
+    for bad in ({"control_margin": 0.0}, {"mixed_level": 1.5}, {"mixed_level": float("nan")},
+                {"mixed_level": "0.1"}):
+        with pytest.raises(RockrotateError, match=f"{next(iter(bad))} must be"):
+            VerdictRules(**bad)
