@@ -22,7 +22,8 @@ from . import __version__, theory
 from .classify import Verdict, classify_series
 from .config import AnalysisConfig, Experiment
 from .errors import RockrotateError
-from .io.experiment import find_experiments, find_images, image_size_problems
+from .io.experiment import (FILL, find_experiments, find_fill_images, find_images,
+                            image_size_problems)
 from .series import SIDES, TRIALS
 
 MEASUREMENT_COLUMNS = ["trial", "side", "step", "path", "intensity_of_segregation",
@@ -146,6 +147,10 @@ class ExperimentResult:
     overlays : list of (str, ndarray)
         Captioned overlay images for the report.
     config : AnalysisConfig
+    fill : dict or None
+        The mixed fill's photographs (``EXP/fill/``): ``images``, their
+        ``intensity_of_segregation`` and the ``mixed_level`` (their mean) the verdict used;
+        None without fill photographs or when the rules gave a mixed level.
     """
 
     folder: Path
@@ -156,12 +161,15 @@ class ExperimentResult:
     metadata: dict
     overlays: list = field(default_factory=list)
     config: AnalysisConfig = field(default_factory=AnalysisConfig)
+    fill: dict | None = None
 
     @property
     def failures(self) -> list[str]:
-        """The images that could not be read or measured, ``"path: reason"`` each."""
+        """The images (series and fill) that could not be read or measured, ``"path:
+        reason"`` each."""
         bad = self.measurements[self.measurements["error"].notna()]
-        return [f"{p}: {e}" for p, e in zip(bad["path"], bad["error"])]
+        return ([f"{p}: {e}" for p, e in zip(bad["path"], bad["error"])]
+                + list((self.fill or {}).get("errors", [])))
 
     @property
     def failed(self) -> bool:
@@ -176,11 +184,12 @@ class ExperimentResult:
         ``decisions`` (each with estimate, interval, ``statistic``, ``threshold``, rule,
         passed), ``reference``, ``rules``, ``excluded``, ``experiment`` (metadata with
         size_ratio, ``f_over_fc``, predicted, boundary_length_cm), ``problems``, ``images``
-        (total, measured), ``config`` and ``rockrotate_version``.
+        (total, measured), ``fill`` (the mixed fill's photographs, their I_s and the mixed
+        level from them, or None), ``config`` and ``rockrotate_version``.
         """
         config = asdict(self.config)
         return {**self.verdict.to_dict(), "experiment": self.metadata,
-                "problems": list(self.problems),
+                "problems": list(self.problems), "fill": self.fill,
                 "images": {"total": int(len(self.measurements)),
                            "measured": int(self.measurements["error"].isna().sum())},
                 "config": config, "rockrotate_version": __version__}
@@ -352,9 +361,15 @@ def analyze_experiment(folder: str | Path, config: AnalysisConfig | None = None,
                              config, problems)
 
     paths = list(images["path"])
-    results = _map(_measure_path, paths, workers=_workers(config.workers, len(paths)),
+    # the mixed fill's photographs (EXP/fill/), measured alongside, unless a level is given
+    fill_paths = ([] if config.rules.mixed_level is not None
+                  else [str(p) for p in find_fill_images(folder)])
+    results = _map(_measure_path, paths + fill_paths,
+                   workers=_workers(config.workers, len(paths) + len(fill_paths)),
                    initializer=_init_worker, initargs=(config.grid, calibration, config.colors),
                    progress=config.progress, desc="measuring")
+    rules, fill = _fill_rules(folder, config.rules, fill_paths, results[len(paths):], problems)
+    results = results[:len(paths)]
     measured = pd.DataFrame(results, index=images.index)
     for column in MEASUREMENT_COLUMNS[4:] + ["error"]:
         if column not in measured:
@@ -368,14 +383,34 @@ def analyze_experiment(folder: str | Path, config: AnalysisConfig | None = None,
     if good.empty:
         raise RockrotateError(f"{folder}: no image could be measured (first error: "
                               f"{table['error'].dropna().iloc[0]})")
-    verdict = classify_series(good, rules=config.rules)
+    verdict = classify_series(good, rules=rules)
     result = ExperimentResult(folder=folder, experiment=experiment, measurements=table,
                               verdict=verdict, problems=problems,
                               metadata=theory_metadata(experiment),
-                              overlays=_overlays(table, config, calibration), config=config)
+                              overlays=_overlays(table, config, calibration), config=config,
+                              fill=fill)
     if out is not None:
         result.write(out)
     return result
+
+
+def _fill_rules(folder: Path, rules, paths: list[str], results: list[dict],
+                problems: list[str]):
+    """The verdict rules with the mixed level measured on the fill photographs (their mean
+    I_s), and what was measured there (None without fill photographs)."""
+    if not paths:
+        return rules, None
+    values = [r["intensity_of_segregation"] for r in results if "error" not in r]
+    errors = [f"{p}: {r['error']}" for p, r in zip(paths, results) if "error" in r]
+    problems += errors
+    fill = {"images": paths, "intensity_of_segregation": values, "mixed_level": None,
+            "errors": errors}
+    if not values:
+        problems.append(f"{folder / FILL}: no fill photograph could be measured; whether the "
+                        f"control segregated is not checked")
+        return rules, fill
+    fill["mixed_level"] = float(np.mean(values))
+    return replace(rules, mixed_level=fill["mixed_level"]), fill
 
 
 def _batch_one(args: tuple[str, str, AnalysisConfig]) -> dict:

@@ -541,6 +541,21 @@ class FolderWriter:
         self.rows.append(row)
         return row
 
+    def add_fill(self, photo) -> float:
+        """Write the photograph of the mixed fill before the first rock (``EXP/fill/``, which
+        ``rockrotate analyze`` measures for the verdict's mixed level) and its label image;
+        returns the label image's I_s on the grid: the exact mixed level."""
+        from rockrotate.grid import cell_counts
+        from rockrotate.io.write import write_bytes, write_image
+        from rockrotate.mixing import intensity_of_segregation
+
+        if photo.encoded is not None:
+            write_bytes(self.out / "fill" / "fill.jpg", photo.encoded)
+        else:
+            write_image(self.out / "fill" / "fill.png", photo.image)
+        write_image(self.out / "truth" / "labels" / "fill" / "fill.png", photo.labels)
+        return float(intensity_of_segregation(*cell_counts(photo.labels, self.grid)))
+
     def finish(self, parameters: dict, rows: list[dict] | None = None) -> pd.DataFrame:
         """Write truth.csv, experiment.toml and twin.toml; returns the truth table."""
         from rockrotate.io.write import write_csv, write_text

@@ -484,17 +484,21 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     Writes the DESIGN layout (photographs and label images via
     :class:`twin.experiments.FolderWriter`), ``truth.csv`` (trial, side, step, the label
     image's I_s and fraction of A, near-wall and bulk row profiles, per-leg U_bar, t_f,
-    capped, stopped, near-base small fraction), ``experiment.toml``, ``verdict.json`` (rockrotate's
-    verdict on the label-image series) and ``twin.toml`` (last; it marks the folder finished).
+    capped, stopped, near-base small fraction), ``experiment.toml``, the photograph of the
+    settled fill before the first rock (``EXP/fill/``: its label image's I_s is the mixed level
+    that "segregated" asks the control to rise above, ``rockrotate.config.VerdictRules``),
+    ``verdict.json`` (rockrotate's verdict on the label-image series, with that mixed level)
+    and ``twin.toml`` (last; it marks the folder finished).
     Every leg's end state goes to ``EXP/checkpoints``; a killed run resumes after its last
     finished leg. Returns the verdict dictionary.
     """
     from rockrotate.classify import classify_series
+    from rockrotate.config import VerdictRules
     from rockrotate.io.write import write_bytes, write_json
 
     from .experiments import (FolderWriter, _profiles, dem_twin_toml, finished_verdict,
                               write_finished)
-    from .protocol import TRIALS
+    from .protocol import FACING_WALL_UNTURNED, TRIALS
     from .render import Camera, render
     from .units import CM, MM
 
@@ -513,6 +517,11 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     writer = FolderWriter(out, spec)
     checkpoints = out / "checkpoints"
     d_large = spec.large_mm * MM
+    x, r, s = tile(piece.positions, piece.radii, piece.species,
+                   slice_length=config.slice_length, length=length)
+    mixed_level = writer.add_fill(render(x, r, s, length=length, side=side,
+                                         facing_wall=FACING_WALL_UNTURNED, camera=camera,
+                                         seed=camera.seed * 100003 - 1))
 
     for t_index, trial in enumerate(TRIALS):
         done = sorted(checkpoints.glob(f"{trial}_leg*.npz"))
@@ -550,7 +559,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
         run_trial(piece, trial, spec.rocks, config, start=start, on_leg=on_leg,
                   protocol=spec.protocol(trial))
     table = truth_table(writer, spec, checkpoints)
-    verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
+    verdict = {**classify_series(table, rules=VerdictRules(mixed_level=mixed_level)).to_dict(),
+               "experiment": spec.experiment_metadata(), "mixed_level": mixed_level,
                "source": "label images of the rendered photographs (periodic rung)"}
     return write_finished(out, spec, table, verdict, toml)
 

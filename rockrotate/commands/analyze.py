@@ -28,6 +28,10 @@ def add_parser(subparsers):
                        ("concentration", "fraction of small beads [-]")):
         parser.add_argument(f"--{flag}", type=float, default=None,
                             help=f"{unit}; overrides experiment.toml")
+    parser.add_argument("--mixed-level", type=float, default=None, metavar="I_S",
+                        help="I_s of the mixed fill: 'segregated' then needs a control that "
+                             "rose above it (default: measured on EXP/fill/ photographs, "
+                             "else not checked)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
     return parser
@@ -47,7 +51,7 @@ def _colors(text):
 def run(args) -> int:
     import sys
 
-    from ..config import AnalysisConfig
+    from ..config import AnalysisConfig, VerdictRules
     from ..errors import RockrotateError
     from ..grid import parse_grid
     from ..pipeline import analyze_batch, analyze_experiment, check_output, default_output
@@ -61,6 +65,7 @@ def run(args) -> int:
                  "concentration": args.concentration}
     config = AnalysisConfig(grid=parse_grid(args.grid), colors=_colors(args.colors),
                             workers=args.workers, progress=not args.quiet,
+                            rules=VerdictRules(mixed_level=args.mixed_level),
                             overrides={k: v for k, v in overrides.items() if v is not None})
     if args.batch:
         result = analyze_batch(args.folder, config, out=args.out, scheduler=args.scheduler,

@@ -17,7 +17,10 @@ or one sequence per side whose later part is the control (as in Figs. 2-4), mark
     [sequence.right]              # optional per-side override
     control_first = "DSC_0789.jpg"
 
-with the images in ``EXP/left/`` and ``EXP/right/``. Only files directly in a side folder
+with the images in ``EXP/left/`` and ``EXP/right/``. Optionally ``EXP/fill/*.jpg``: photographs
+of the mixed fill before the first rock (either camera), whose I_s is the mixed level the
+control must rise above for a "segregated" verdict (``rockrotate.config.VerdictRules``).
+Only files directly in a side folder
 with an image suffix count; hidden files and names containing ``label``, ``truth`` or
 ``mask`` (ground truth written beside synthetic photographs) are skipped.
 """
@@ -44,6 +47,7 @@ IMAGE_SUFFIXES = frozenset({".jpg", ".jpeg", ".png", ".tif", ".tiff", ".nef", ".
 _SKIP = re.compile(r"label|truth|mask", re.IGNORECASE)
 _DIGITS = re.compile(r"(\d+)")
 MANIFEST = "manifest.toml"
+FILL = "fill"                     # EXP/fill/: photographs of the mixed fill, before any rock
 
 
 def natural_key(name: str) -> tuple:
@@ -114,6 +118,12 @@ def _split_sequence(folder: Path, side: str, paths: list[Path], spec: dict,
     else:
         raise RockrotateError(f"{manifest}: [sequence] needs control_start or control_first")
     return _rows("rock_rotate", side, paths[:start]) + _rows("control", side, paths[start:])
+
+
+def find_fill_images(folder: str | Path) -> list[Path]:
+    """Photographs of the mixed fill (``EXP/fill/``), naturally sorted; [] without them."""
+    fill = Path(folder) / FILL
+    return list_images(fill) if fill.is_dir() else []
 
 
 def find_images(folder: str | Path) -> ExperimentImages:

@@ -55,3 +55,68 @@ def test_usage_errors_are_one_line(argv, message, capsys):
     assert main(["analyze", str(SAMPLE), *argv]) == 1
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def _fill(exp, degree, seed):
+    """One photograph of the fill before the first rock, ``degree`` segregated (0 mixed)."""
+    from _rr_painted import TINY, generator
+
+    from rockrotate.io.write import write_image
+    from rockrotate.painter import paint_tube
+
+    shape = dict(length_px=TINY["length_px"], height_px=TINY["height_px"],
+                 small_radius_px=TINY["small_radius_px"], large_radius_px=TINY["large_radius_px"])
+    painted = paint_tube(seed=seed, margin_px=24, colors=generator().DEFAULT_COLOURS,
+                         pattern=generator().segregation_pattern(
+                             degree, small_radius_px=shape["small_radius_px"],
+                             large_radius_px=shape["large_radius_px"]), **shape)
+    return write_image(exp / "fill" / "IMG_000.jpg", painted.image, jpeg_quality=88)
+
+
+@pytest.fixture(scope="module")
+def segregated_exp(tmp_path_factory):
+    exp = tmp_path_factory.mktemp("fill") / "exp"
+    paint(exp, "segregated", seed=12)
+    return exp
+
+
+def _analyze(exp, out, *flags):
+    code = main(["analyze", str(exp), "--out", str(out), "--quiet", "--workers", "1", *flags])
+    return code, json.loads((out / "verdict.json").read_text())
+
+
+def test_fill_photographs_check_that_the_control_segregated(segregated_exp, tmp_path):
+    # both trials sit at the segregated level: "segregated" when the fill was mixed, and
+    # "inconclusive" when the fill already looked as segregated as the control
+    exp = segregated_exp
+    _fill(exp, 0.0, seed=3)
+    code, mixed_fill = _analyze(exp, tmp_path / "a")
+    assert code == 0 and mixed_fill["verdict"] == "segregated", mixed_fill["reasons"]
+    assert mixed_fill["fill"]["mixed_level"] < 0.25
+    assert mixed_fill["rules"]["mixed_level"] == mixed_fill["fill"]["mixed_level"]
+    assert any(d["name"] == "control_segregated" and d["passed"]
+               for d in mixed_fill["decisions"])
+    _fill(exp, 0.9, seed=3)
+    code, layered_fill = _analyze(exp, tmp_path / "b")
+    assert code == 0 and layered_fill["verdict"] == "inconclusive", layered_fill["reasons"]
+    assert layered_fill["fill"]["mixed_level"] > 0.3
+    # a level given on the command line is used as it is, and the fill is not measured
+    code, given = _analyze(exp, tmp_path / "c", "--mixed-level", "0.05")
+    assert code == 0 and given["verdict"] == "segregated" and given["fill"] is None
+    assert given["rules"]["mixed_level"] == 0.05
+
+
+def test_an_unreadable_fill_photograph_is_named_and_fails_the_run(segregated_exp, tmp_path,
+                                                                   capsys):
+    exp = tmp_path / "exp"
+    import shutil
+    shutil.copytree(segregated_exp, exp)
+    (exp / "fill").mkdir(exist_ok=True)
+    for old in (exp / "fill").iterdir():
+        old.unlink()
+    (exp / "fill" / "IMG_000.jpg").write_bytes(b"\x00garbage")
+    code, verdict = _analyze(exp, tmp_path / "out")
+    assert code == 3
+    assert "IMG_000.jpg" in capsys.readouterr().err
+    assert verdict["fill"]["mixed_level"] is None
+    assert any("not checked" in reason for reason in verdict["reasons"])

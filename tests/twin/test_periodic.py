@@ -3,6 +3,7 @@ import json
 import math
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -205,6 +206,18 @@ def test_experiment_folder_truth_verdict_and_resume(tmp_path):
     merged = found.images.merge(truth, on=["trial", "side", "step"], validate="one_to_one")
     assert len(merged) == 2 * SPEC.rocks
     assert json.loads((out / "verdict.json").read_text())["verdict"] == verdict["verdict"]
+    # the settled fill, photographed before the first rock: its label image's I_s is the
+    # mixed level of the verdict's rules, and the photograph sits where rockrotate looks
+    from rockrotate.grid import cell_counts
+    from rockrotate.io.experiment import find_fill_images
+    from rockrotate.mixing import intensity_of_segregation
+
+    assert [p.name for p in find_fill_images(out)] == ["fill.jpg"]
+    fill_labels = cv2.imread(str(out / "truth" / "labels" / "fill" / "fill.png"),
+                             cv2.IMREAD_UNCHANGED)
+    level = intensity_of_segregation(*cell_counts(fill_labels, (4, 20)))
+    assert verdict["mixed_level"] == pytest.approx(level)
+    assert verdict["rules"]["mixed_level"] == pytest.approx(level)
     toml = (out / "twin.toml").read_text()
     assert "[periodic_rung]" in toml and "[material]" in toml and "[tube.screen]" in toml
     assert "youngs_modulus = 3000000.0" in toml
