@@ -13,7 +13,7 @@ every photograph within 0.02, the verdicts the truth series gives.
 
 Cases (3 mm / 5 mm beads, 18 mm flow height, seed 1):
 
-- ``mixed``: 46 cm, 40 rocks, the paper's beta and alpha, 3 px/mm, JPEG 92, noise 2 (the
+- ``mixed``: 46 cm, 40 rocks, the paper's beta and alpha, 3 px/mm, JPEG 90, noise 2 (the
   settings of sample_data/twin-3-5mm-46cm);
 - ``mixed-5px-tilted``: the same run photographed at 5 px/mm, JPEG 85, noise 4, 15 % fall-off,
   the tube rocked in the image;
@@ -44,7 +44,7 @@ def cases() -> dict:
     from twin.experiments import ExperimentSpec
     from twin.render import Camera
 
-    sample_camera = Camera(px_per_mm=3.0, jpeg_quality=92, noise_sigma=2.0, seed=1)
+    sample_camera = Camera(px_per_mm=3.0, jpeg_quality=90, noise_sigma=2.0, seed=1)
     short = ExperimentSpec(small_mm=3, large_mm=5, length_cm=46, rocks=40, seed=1)
     return {
         "mixed": (short, ContinuumConfig(), sample_camera),

@@ -454,7 +454,7 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
 
 
 @njit(**JIT)
-def profile_crossing(profile, t, search_px):
+def profile_crossing(profile, t, search_px, window, drop_fraction):
     """``tube._crossing`` compiled: ``(True, edge offset [px])``, or ``(False, 0.0)`` when the
     profile holds no texture edge (same arithmetic, same result to the bit)."""
     n = t.size
@@ -478,14 +478,25 @@ def profile_crossing(profile, t, search_px):
             start = k
     if start < 0 or profile[start] < threshold + 3.0:
         return False, 0.0
+    dt = t[1] - t[0]
+    back = int(round(window / dt))
     k = start
     while k + 1 < n and profile[k + 1] >= threshold:
         k += 1
     if k + 1 >= n:
         return False, 0.0
-    dt = t[1] - t[0]
+    drop = start
+    while drop < k:
+        inner = profile[drop]
+        for q in range(max(0, drop + 1 - back), drop + 1):
+            inner = max(inner, profile[q])
+        if profile[drop + 1] < drop_fraction * inner:
+            break
+        drop += 1
+    if k - drop > back:
+        k = drop
     near = profile[k]
-    for q in range(max(0, k - int(round(2.0 / dt))), k + 1):
+    for q in range(max(0, k - back), k + 1):
         near = max(near, profile[q])
     mid = 0.5 * (floor + near)
     j = k

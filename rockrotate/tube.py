@@ -158,6 +158,12 @@ _PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
 _COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
 _FINE_MARGIN = 4.0        # all lines within this of the first pass's edges are sampled [px]
+_EDGE_WINDOW = 2.0        # texture "just inside" a line: within this [px]
+_EDGE_DROP = 0.25         # a line below this fraction of that texture ends the interior [-]
+_INNER_SEARCH = 2.0       # profiles reach this many search_px inside a side [-]
+_DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its grey [-]
+_WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
+_GAP_MATCH = 20.0         # an empty band looks like the gaps: within this of their level [grey]
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -296,9 +302,11 @@ def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:
 
 
 def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
-    """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets.
+    """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets,
+    segment centres, and the first pass's :class:`_Lines` (1 px apart).
 
-    The lines are ``_PROFILE_STEP`` apart over +-``search_px``; only those within
+    The lines are ``_PROFILE_STEP`` apart from ``_INNER_SEARCH`` x ``search_px`` inside to
+    ``search_px`` outside (a bed may end short of the wall: deeper in); only those within
     ``_FINE_MARGIN`` of where a first pass, every ``_COARSE_EVERY``-th line, finds the edge
     are sampled, the others interpolated from that pass (they only set the wall's level).
     """
@@ -307,25 +315,41 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     n_pos = per_seg * n_seg
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
     dt = _PROFILE_STEP
-    t = np.arange(-search_px, search_px + dt / 2, dt)
+    t = np.arange(-_INNER_SEARCH * search_px, search_px + dt / 2, dt)
     first = np.arange(0, t.size, _COARSE_EVERY)
     if first[-1] != t.size - 1:
         first = np.r_[first, t.size - 1]
-    var_first = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg)
+    lines = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg,
+                      levels=True)
+    var_first = lines.std
     edges = [_crossing(var_first[:, j], t[first], search_px) for j in range(n_seg)]
     edges = [e for e in edges if e is not None]
     centres = s.reshape(n_seg, per_seg).mean(axis=1)
     if not edges:
-        return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres
+        return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
+            lines
     var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
     near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN))
     var[near] = _line_std(rgb, start_xy, direction, normal, s, t[near], n_seg, per_seg)
-    return var, t, centres
+    return var, t, centres, lines
 
 
-def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg):
+@dataclass(frozen=True, slots=True)
+class _Lines:
+    """Lines parallel to a side, per segment: offsets ``t`` [px], standard deviation along
+    each line (channels summed), mean grey and a dark grey level (``_DARK_QUANTILE``)
+    [grey levels of 0..255], arrays of shape (n_offsets, n_seg)."""
+
+    t: NDArray
+    std: NDArray
+    mean: NDArray
+    dark: NDArray
+
+
+def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=False):
     """Per line (offset ``t`` along ``normal``) and segment of positions ``s``: standard
-    deviation of the bilinear samples, channels summed [grey levels of 0..255]."""
+    deviation of the bilinear samples, channels summed [grey levels of 0..255]; with
+    ``levels`` a :class:`_Lines` that also holds each line's mean and dark grey level."""
     import cv2
 
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
@@ -341,11 +365,13 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg):
     # interior, so halfway is the edge
     var = np.empty((t.size, n_seg))
     segment_std(np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1)), n_seg, var)
-    if rgb.dtype == np.uint16:
-        var *= 255.0 / 65535.0
-    elif rgb.dtype.kind == "f":
-        var *= 255.0
-    return var
+    unit = 255.0 / 65535.0 if rgb.dtype == np.uint16 else 255.0 if rgb.dtype.kind == "f" else 1.0
+    var *= unit
+    if not levels:
+        return var
+    grey = vals.reshape(t.size, n_seg, per_seg, -1).mean(axis=3) * unit
+    return _Lines(t=t, std=var, mean=grey.mean(axis=2),
+                  dark=np.quantile(grey, _DARK_QUANTILE, axis=2))
 
 
 def _crossing(profile, t, search_px):
@@ -357,7 +383,7 @@ def _crossing(profile, t, search_px):
     is where the profile crosses halfway between the floor and the texture just inside.
     Compiled: ``kernels.profile_crossing`` (:func:`_crossing_py` is this in NumPy).
     """
-    found, edge = profile_crossing(profile, t, float(search_px))
+    found, edge = profile_crossing(profile, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP)
     return float(edge) if found else None
 
 
@@ -369,13 +395,23 @@ def _crossing_py(profile, t, search_px):
     start = int(inside[np.argmax(profile[inside])])
     if profile[start] < threshold + 3.0:
         return None
+    dt = float(t[1] - t[0])
+    back = int(round(_EDGE_WINDOW / dt))
     k = start
     while k + 1 < t.size and profile[k + 1] >= threshold:
         k += 1
     if k + 1 >= t.size:
         return None
-    dt = float(t[1] - t[0])
-    near = profile[max(0, k - int(round(2.0 / dt))):k + 1].max()
+    # a long tail above the surroundings' level that begins with a sudden drop (below
+    # _EDGE_DROP of the texture within _EDGE_WINDOW inside) is a noisy wall next to the beads
+    # (a distant backdrop smoother than it sets the level), not bead texture: stop at the drop
+    drop = start
+    while drop < k and profile[drop + 1] >= _EDGE_DROP * profile[max(0, drop + 1 - back):
+                                                                  drop + 1].max():
+        drop += 1
+    if k - drop > back:
+        k = drop
+    near = profile[max(0, k - back):k + 1].max()
     mid = 0.5 * (floor + near)
     j = k
     while j > start and profile[j] < mid:
@@ -383,6 +419,41 @@ def _crossing_py(profile, t, search_px):
     # linear interpolation between t[j] (>= mid) and t[j + 1] (< mid)
     f = (profile[j] - mid) / max(profile[j] - profile[j + 1], 1e-12)
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
+
+
+def _wall_edge(lines: _Lines, j: int, edge: float, search_px: float):
+    """Offset of the tube wall beyond a bed that stops short of it, or None.
+
+    Where the bed does not fill the tube (its empty top), the texture ends at the bed's
+    surface, and the tube continues as an untextured band that shows what the gaps between
+    the beads show (the backdrop through the tube). Segment ``j``'s wall is there when,
+    walking outwards from ``edge`` + 1.5 px, the lines stay smooth (as smooth as
+    :func:`_crossing` finds the surroundings), the band starts within ``_GAP_MATCH`` of the
+    gaps' level (the dark level of the bed's lines 1-6 px inside ``edge``), and its mean then
+    steps by at least ``_WALL_STEP``: the wall's edge is where the mean crosses halfway.
+    """
+    t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
+    inside = (t < edge - 1.0) & (t >= edge - 6.0)
+    beyond = np.flatnonzero(t > edge + 1.5)
+    if not inside.any() or beyond.size < 2:
+        return None
+    floor = float(np.median(std[t >= search_px / 2]))
+    quiet = floor + max(3.0, 0.5 * floor)
+    band = float(mean[beyond[0]])
+    if abs(band - float(np.median(lines.dark[inside, j]))) > _GAP_MATCH:
+        return None
+    for n, k in enumerate(beyond):
+        if std[k] > quiet:
+            return None
+        if abs(mean[k] - band) >= _WALL_STEP:
+            if n == 0:
+                return None
+            outer = float(mean[min(k + 2, t.size - 1)])
+            mid = 0.5 * (band + outer)
+            a, b = mean[k - 1] - mid, mean[k] - mid
+            f = a / (a - b) if a != b else 0.5
+            return float(t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1]))
+    return None
 
 
 def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
@@ -399,9 +470,12 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
     }
     offsets, slopes = {}, []
     for key, (start, direction, normal, length, n_seg) in sides.items():
-        var, t, centres = _side_profiles(rgb, start, direction, normal, length, search_px, n_seg)
+        var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length,
+                                                search_px, n_seg)
         hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
-        hits = [(c, e) for c, e in hits if e is not None]
+        # a bed short of the wall: the wall's edge beyond it
+        hits = [(c, e if (w := _wall_edge(lines, j, e, search_px)) is None else w)
+                for j, (c, e) in enumerate(hits) if e is not None]
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue

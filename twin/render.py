@@ -12,7 +12,10 @@ are drawn in full light; beads further back (up to ``Camera.behind_depth``) show
 gaps, shadowed by ``Camera.behind_gain``, and are labelled "neither" (0), as in rockrotate's
 test painter (or, with ``label_behind=True``, with their colour). The nearest visible surface
 wins each pixel (z-buffer).
-Interior pixels with no bead show the void colour (label 0), the rest the background.
+Interior pixels with no bead show the void colour (label 0); a rim ``Camera.wall_thickness`` wide
+around the interior shows the tube wall seen edge-on (``Camera.wall``, as in rockrotate's test
+painter), and the rest the background. The rim is what a photograph shows where a bed's empty
+top meets the wall: without it, a void as dark as the backdrop would hide the interior edge.
 
 Every photograph carries its exact truth: the label image (0 none, 1 A, 2 B) in the tube frame
 (rows across the height from the top of the photograph, columns along x, one pixel per photograph
@@ -46,8 +49,11 @@ class Camera:
         Scale [px/mm].
     margin_px : int
         Background border around the tube [px].
-    background, void : tuple of 3 ints
-        RGB of the lab background and of the gaps between beads inside the tube.
+    background, void, wall : tuple of 3 ints
+        RGB of the lab background, of the gaps between beads inside the tube and of the
+        tube wall seen edge-on around the interior.
+    wall_thickness : float
+        Width of that rim [m] (0: none).
     colours : tuple of two RGB triples
         Bead colour A (species 0, the small beads, label 1) and B (species 1, label 2).
     depth_of_field : float
@@ -88,6 +94,8 @@ class Camera:
     margin_px: int = 24
     background: tuple = (32, 32, 32)
     void: tuple = (30, 28, 32)
+    wall: tuple = (140, 140, 140)
+    wall_thickness: float = 1.5e-3
     colours: tuple = ((214, 52, 40), (40, 86, 200))
     depth_of_field: float = 1.0e-3
     behind_depth: float = 12.0e-3
@@ -111,11 +119,13 @@ class Camera:
                "> 0")
         _check("margin_px", self.margin_px, isinstance(self.margin_px, int) and self.margin_px >= 0,
                "an integer >= 0")
-        for name in ("background", "void"):
+        for name in ("background", "void", "wall"):
             _rgb(name, getattr(self, name))
         _check("colours", self.colours, len(self.colours) == 2, "two RGB triples (A, B)")
         for colour in self.colours:
             _rgb("colours", colour)
+        _check("wall_thickness", self.wall_thickness,
+               self.wall_thickness >= 0 and math.isfinite(self.wall_thickness), ">= 0 m")
         _check("depth_of_field", self.depth_of_field, self.depth_of_field >= 0, ">= 0 m")
         _check("behind_depth", self.behind_depth, self.behind_depth >= self.depth_of_field,
                ">= depth_of_field")
@@ -197,7 +207,8 @@ def _raster(centres, radii, depths, labels, truth, gains, shape, interior, camer
     light /= np.linalg.norm(light)
     half = light + np.array([0.0, 0.0, -1.0])
     half /= np.linalg.norm(half)
-    colours = np.array([camera.void, *camera.colours, camera.background], dtype=np.float64)
+    colours = np.array([camera.void, *camera.colours, camera.background, camera.wall],
+                       dtype=np.float64)
     # Skip highlights below half a grey level: specular * cos^shininess * 255 < 0.5.
     cutoff = (0.5 / (255.0 * camera.specular)) ** (1.0 / camera.shininess) if camera.specular > 0 \
         else 2.0
@@ -279,7 +290,8 @@ def render(positions, radii, species, *, length: float, side: float, facing_wall
     centre_r, centre_c = 0.5 * shape[0], 0.5 * shape[1]
     photo_centres = np.ascontiguousarray(np.stack(
         [centre_r + u * sin_t + v * cos_t, centre_c + u * cos_t - v * sin_t], axis=1))
-    interior = (centre_r, centre_c, cos_t, sin_t, 0.5 * width, 0.5 * height)
+    interior = (centre_r, centre_c, cos_t, sin_t, 0.5 * width, 0.5 * height,
+                camera.wall_thickness * scale)
     seed = camera.seed if seed is None else seed
     # Without blur, the fall-off, noise and rounding happen in the rasteriser's shading pass
     # (the same arithmetic as _finish, one pass less over the photograph).
@@ -293,7 +305,7 @@ def render(positions, radii, species, *, length: float, side: float, facing_wall
         _, tube_labels = _raster(tube_centres, rad_px, depth_px, labels, truth, gains,
                                  (height, width),
                                  (0.5 * height, 0.5 * width, 1.0, 0.0, 0.5 * width,
-                                  0.5 * height), camera, False)
+                                  0.5 * height, 0.0), camera, False)
     corners_uv = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [0.5 * width, 0.5 * height]
     corners_xy = np.stack([centre_c + corners_uv[:, 0] * cos_t - corners_uv[:, 1] * sin_t,
                            centre_r + corners_uv[:, 0] * sin_t + corners_uv[:, 1] * cos_t], 1)

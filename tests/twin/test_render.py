@@ -142,6 +142,17 @@ def test_image_colours_follow_labels(wall_scene):
     assert np.all(inner[b][:, 2] > inner[b][:, 0])
     np.testing.assert_array_equal(inner[void], np.broadcast_to(camera.void, inner[void].shape))
     np.testing.assert_array_equal(photo.image[0, 0], camera.background)
+    # The tube wall, seen edge-on, frames the interior in a rim wall_thickness wide (1.5 mm
+    # at 4 px/mm: 6 px), the background beyond it.
+    rim = round(camera.wall_thickness * 4.0e3)
+    h, w = photo.labels.shape
+    frame = photo.image[m - rim:m + h + rim, m - rim:m + w + rim].copy()
+    frame[rim:rim + h, rim:rim + w] = camera.wall
+    np.testing.assert_array_equal(frame, np.broadcast_to(camera.wall, frame.shape))
+    beyond = np.ones(photo.image.shape[:2], bool)
+    beyond[m - rim:m + h + rim, m - rim:m + w + rim] = False
+    np.testing.assert_array_equal(photo.image[beyond],
+                                  np.broadcast_to(camera.background, photo.image[beyond].shape))
 
 
 def test_tilted_photograph_has_same_truth_and_rotated_corners(wall_scene):
@@ -159,7 +170,8 @@ def test_tilted_photograph_has_same_truth_and_rotated_corners(wall_scene):
     # Bead pixels in the tilted photograph: same count as in the truth to within the
     # re-sampling at bead edges (a few per cent).
     beads_tilted = np.sum(np.any(tilted.image != tilted.image[0, 0], axis=2)
-                          & ~np.all(tilted.image == Camera().void, axis=2))
+                          & ~np.all(tilted.image == Camera().void, axis=2)
+                          & ~np.all(tilted.image == Camera().wall, axis=2))
     assert beads_tilted == pytest.approx(np.sum(level.labels > 0), rel=0.03)
 
 
@@ -173,8 +185,9 @@ def test_compiled_raster_equals_plain_python(wall_scene):
     gains = np.where(depths < 5, 1.0, 0.5)
     start = np.array([0, 12], dtype=np.int64)
     beads = np.arange(12, dtype=np.int64)
-    interior = np.array([15.0, 25.0, math.cos(0.2), math.sin(0.2), 22.0, 10.0])
-    colours = np.array([[30, 30, 30], [200, 50, 40], [40, 80, 200], [230, 230, 230]], float)
+    interior = np.array([15.0, 25.0, math.cos(0.2), math.sin(0.2), 22.0, 10.0, 2.5])
+    colours = np.array([[30, 30, 30], [200, 50, 40], [40, 80, 200], [230, 230, 230],
+                        [140, 140, 140]], float)
     light = np.array([-0.3, -0.4, -0.866]) / np.linalg.norm([-0.3, -0.4, -0.866])
     half = (light + [0, 0, -1]) / np.linalg.norm(light + [0, 0, -1])
     shading = np.array([0.35, 0.75, 0.25, 40.0, 0.8])
@@ -358,3 +371,25 @@ def test_analyze_on_twin_folders_recovers_true_is_and_verdict(case, tmp_path, be
     assert summary["max_abs_dIs"] <= 0.02, summary
     assert summary["verdict"] == summary["truth_verdict"], summary
     assert summary["truth_verdict"] == ("segregated" if case == "segregated" else "mixed")
+
+
+def test_tube_found_to_its_wall_when_the_bed_stops_short_of_it():
+    # The periodic rung's beds leave the top of the tube empty; that band shows the void,
+    # as the gaps do. The tube wall's rim, seen edge-on, marks the interior: the tube finder
+    # must take the wall's edge, not the bed's surface (which shifted every cell down and
+    # put 4 of 24 photographs of a 2/3 mm run 0.05-0.074 off their true I_s). Without the
+    # rim nothing marks the wall and the finder stops at the bed.
+    from rockrotate.tube import find_tube
+    scene = make_scene(4, contrast=0.3)
+    bed = scene["positions"][:, 2] + scene["radii"] <= 0.5 * SIDE - 4 * MM   # 4 mm empty
+    args = (scene["positions"][bed], scene["radii"][bed], scene["species"][bed])
+    kw = dict(length=scene["length"], side=SIDE, facing_wall=-1)
+    for seed in range(3):
+        photo = render(*args, **kw, camera=Camera(px_per_mm=5.0, jpeg_quality=92,
+                                                  noise_sigma=2.0, seed=seed))
+        found = find_tube(photo.image)
+        assert np.abs(found.corners_xy - photo.corners_xy).max() <= 1.0
+    bare = render(*args, **kw, camera=Camera(px_per_mm=5.0, jpeg_quality=92, noise_sigma=2.0,
+                                             wall_thickness=0.0))
+    top = find_tube(bare.image).corners_xy[0, 1] - bare.corners_xy[0, 1]
+    assert top >= 0.5 * 4 * MM * 5e3  # at the bed's uneven surface, >= 10 px below the wall

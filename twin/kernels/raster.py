@@ -46,13 +46,14 @@ def shade(nx, ny, nz, light, half, ambient, diffuse, specular, shininess, cutoff
 
 
 @njit(**JIT)
-def inside_interior(r, c, interior):
-    """Whether pixel (r, c)'s centre lies inside the (rotated) tube interior."""
+def inside_interior(r, c, interior, grow=0.0):
+    """Whether pixel (r, c)'s centre lies inside the (rotated) tube interior, grown by
+    ``grow`` px on every side."""
     du = c + 0.5 - interior[1]
     dv = r + 0.5 - interior[0]
     u = du * interior[2] + dv * interior[3]
     v = -du * interior[3] + dv * interior[2]
-    return abs(u) <= interior[4] and abs(v) <= interior[5]
+    return abs(u) <= interior[4] + grow and abs(v) <= interior[5] + grow
 
 
 @njit(**JIT_PARALLEL)
@@ -78,11 +79,13 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
         CSR lists: beads overlapping band b are ``band_beads[band_start[b]:band_start[b+1]]``.
     band : int
         Rows per band; B * band >= R.
-    interior : (6,) float64
+    interior : (7,) float64
         Tube interior: centre row, centre col, cos(tilt), sin(tilt), half length, half
-        height [px]. Bead pixels outside it are not drawn (beads live inside the tube).
-    colours : (4, 3) float64
-        RGB [0-255]: void (interior, no bead), colour A, colour B, background.
+        height, width of the tube wall's rim around it [px]. Bead pixels outside the interior
+        are not drawn (beads live inside the tube).
+    colours : (5, 3) float64
+        RGB [0-255]: void (interior, no bead), colour A, colour B, background, tube wall
+        (the rim, seen edge-on).
     light, half : (3,) float64
         Unit vectors towards the light and the Blinn half vector (camera frame).
     shading : (5,) float64
@@ -148,7 +151,8 @@ def rasterise(centres, radii, depths, labels, truth, gains, band_start, band_bea
                 if not draw_image:
                     continue
                 if i < 0:
-                    k = 0 if inside_interior(r, c, interior) else 3
+                    k = 0 if inside_interior(r, c, interior) else \
+                        4 if inside_interior(r, c, interior, interior[6]) else 3
                     factor, spec, gain = 1.0, 0.0, 1.0
                 else:
                     inverse = 1.0 / radii[i]
