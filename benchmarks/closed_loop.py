@@ -58,7 +58,6 @@ def cases() -> dict:
 
 def run_case(name: str, out: Path, *, workers: int | None = None) -> dict:
     """Write, analyse and compare one case; returns its summary and per-photograph table."""
-    from rockrotate.classify import classify_series
     from rockrotate.config import AnalysisConfig
     from rockrotate.pipeline import analyze_experiment
     from twin.experiments import write_continuum_experiment
@@ -72,23 +71,34 @@ def run_case(name: str, out: Path, *, workers: int | None = None) -> dict:
     options = {"progress": False} if workers is None else {"progress": False, "workers": workers}
     result = analyze_experiment(folder, AnalysisConfig(**options), out=out / f"{name}-analysis")
     analysed = time.perf_counter() - start
+    summary, table = compare(folder, result)
+    table = table.assign(case=name)
+    summary = {"case": name, **summary,
+               "px_per_mm": camera.px_per_mm, "jpeg_quality": camera.jpeg_quality,
+               "length_cm": spec.length_cm, "rocks": spec.rocks,
+               "write_s": made, "analyze_s": analysed}
+    return {"summary": summary, "table": table}
+
+
+def compare(folder: Path, result, *, truth_rules=None) -> tuple[dict, pd.DataFrame]:
+    """Per photograph, measured against true I_s (``folder/truth.csv``); the summary: counts,
+    max / mean |dI_s|, mean dI_s, the measured verdict and the truth series' verdict (under
+    ``truth_rules``, default rockrotate's)."""
+    from rockrotate.classify import classify_series
+
     truth = pd.read_csv(folder / "truth.csv")
     table = result.measurements.merge(truth[KEYS + ["intensity_of_segregation"]], on=KEYS,
                                       suffixes=("", "_truth"), validate="one_to_one")
-    table = table.assign(case=name)
     table["dIs"] = table["intensity_of_segregation"] - table["intensity_of_segregation_truth"]
-    summary = {"case": name, "photographs": int(len(table)),
+    summary = {"photographs": int(len(table)),
                "measured": int((table["error"].isna()
                                 & table["intensity_of_segregation"].notna()).sum()),
                "max_abs_dIs": float(table["dIs"].abs().max()),
                "mean_abs_dIs": float(table["dIs"].abs().mean()),
                "mean_dIs": float(table["dIs"].mean()),
                "verdict": result.verdict.verdict,
-               "truth_verdict": classify_series(truth).verdict,
-               "px_per_mm": camera.px_per_mm, "jpeg_quality": camera.jpeg_quality,
-               "length_cm": spec.length_cm, "rocks": spec.rocks,
-               "write_s": made, "analyze_s": analysed}
-    return {"summary": summary, "table": table}
+               "truth_verdict": classify_series(truth, rules=truth_rules).verdict}
+    return summary, table
 
 
 def figure(tables: pd.DataFrame):

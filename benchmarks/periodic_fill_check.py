@@ -42,10 +42,7 @@ def fill_levels(twin_toml: dict, cache: dict) -> tuple[float, float]:
 
     exp, rung = twin_toml["experiment"], twin_toml["periodic_rung"]
     config = PeriodicConfig(**rung)
-    camera_keys = dict(twin_toml["camera"])
-    camera_keys["colours"] = tuple(tuple(c) for c in camera_keys["colours"])
-    camera = Camera(**{k: tuple(v) if isinstance(v, list) else v
-                       for k, v in camera_keys.items()})
+    camera = Camera.from_dict(twin_toml["camera"])
     side, length = exp["height_cm"] * CM, exp["length_cm"] * CM
     key = (exp["small_mm"], exp["large_mm"], exp["height_cm"], exp["concentration"],
            exp["seed"], tuple(sorted(rung.items())))

@@ -477,6 +477,88 @@ def _npz_bytes(**arrays) -> bytes:
     return buffer.getvalue()
 
 
+def _photograph(piece: PeriodicSlice, positions, leg: dict | None, t_index: int,
+                config: PeriodicConfig, camera, *, length: float, side: float):
+    """The photograph after ``leg`` of trial ``t_index`` (None: the settled fill before the
+    first rock, from the unturned wall), the slice tiled along the tube: (Photograph,
+    (positions, radii, species) of the tiled beads). Seeds as :func:`periodic_experiment`'s."""
+    from .protocol import FACING_WALL_UNTURNED
+    from .render import render
+
+    x, r, s = tile(positions, piece.radii, piece.species, slice_length=config.slice_length,
+                   length=length)
+    if leg is None:
+        return render(x, r, s, length=length, side=side, facing_wall=FACING_WALL_UNTURNED,
+                      camera=camera, seed=camera.seed * 100003 - 1), (x, r, s)
+    return render(x, r, s, length=length, side=side, facing_wall=leg["facing_wall"],
+                  camera=camera, tilt=leg["tilt"],
+                  seed=camera.seed * 100003 + 2 * leg["rock"] + t_index), (x, r, s)
+
+
+def rephotograph(run, out, *, camera=None) -> Path:
+    """Photograph a finished periodic run again, from its checkpoints, without re-simulating.
+
+    ``run`` is a folder :func:`periodic_experiment` finished (its twin.toml and every leg's
+    end state under ``checkpoints/``). The slice is rebuilt from twin.toml (same seed: the
+    same beads), every leg's photograph is rendered with ``camera`` (default: the run's camera
+    as the current renderer reads it; options the run's version did not have take their
+    defaults) into ``out`` with the fill, label images, truth.csv and experiment.toml, so
+    that ``rockrotate analyze out`` measures it. The label images must equal the run's (the
+    truth does not depend on the camera's looks): otherwise a SimulationError names the first
+    that differs. Returns ``out``.
+    """
+    import sys
+
+    import cv2
+    from rockrotate.io.write import write_bytes, write_text
+
+    from .experiments import ExperimentSpec, FolderWriter, experiment_toml
+    from .protocol import TRIALS
+    from .render import Camera
+    from .units import CM, MM
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    run, out = Path(run), Path(out)
+    toml_path = run / "twin.toml"
+    if not toml_path.is_file():
+        raise SimulationError(f"{toml_path}: not found (not a finished periodic run)")
+    meta = tomllib.loads(toml_path.read_text(encoding="utf-8"))
+    if "periodic_rung" not in meta:
+        raise SimulationError(f"{toml_path}: no [periodic_rung] table (not a periodic run)")
+    spec = ExperimentSpec(**meta["experiment"])
+    config = PeriodicConfig(**meta["periodic_rung"])
+    camera = camera or Camera.from_dict(meta["camera"])
+    side, length = spec.height_cm * CM, spec.length_cm * CM
+    piece = build_slice(small_diameter=spec.small_mm * MM, large_diameter=spec.large_mm * MM,
+                        side=side, length=length, concentration=spec.concentration,
+                        config=config, seed=spec.seed)
+    writer = FolderWriter(out, spec)
+    writer.add_fill(_photograph(piece, piece.positions, None, 0, config, camera,
+                                length=length, side=side)[0])
+    for t_index, trial in enumerate(TRIALS):
+        for leg in legs(trial, spec.rocks, spec.protocol(trial)):
+            state = run / "checkpoints" / f"{trial}_leg{leg['rock']:03d}.npz"
+            if not state.is_file():
+                raise SimulationError(f"{state}: not found (the run is not finished)")
+            with np.load(state) as saved:
+                positions = saved["positions"].copy()
+            photo, _ = _photograph(piece, positions, leg, t_index, config, camera,
+                                   length=length, side=side)
+            truth = writer.label_path(trial, leg["side"], leg["step"]).relative_to(out)
+            labels = cv2.imread(str(run / truth), cv2.IMREAD_UNCHANGED)
+            if labels is not None and not np.array_equal(labels, photo.labels):
+                raise SimulationError(f"{run / truth}: the re-rendered label image differs "
+                                      "(the slice was not rebuilt as the run built it)")
+            writer.add(trial, leg["side"], leg["step"], photo)
+    write_text(out / "experiment.toml", experiment_toml(spec))
+    write_bytes(out / "truth.csv", (run / "truth.csv").read_bytes())
+    return out
+
+
 def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(), camera=None,
                         progress=None) -> dict:
     """Both trials of ``spec`` at the periodic rung, photographed after every leg, into EXP.
@@ -498,8 +580,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
 
     from .experiments import (FolderWriter, _profiles, dem_twin_toml, finished_verdict,
                               write_finished)
-    from .protocol import FACING_WALL_UNTURNED, TRIALS
-    from .render import Camera, render
+    from .protocol import TRIALS
+    from .render import Camera
     from .units import CM, MM
 
     _check("spec.fidelity", spec.fidelity, spec.fidelity == "periodic", '"periodic"')
@@ -517,11 +599,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     writer = FolderWriter(out, spec)
     checkpoints = out / "checkpoints"
     d_large = spec.large_mm * MM
-    x, r, s = tile(piece.positions, piece.radii, piece.species,
-                   slice_length=config.slice_length, length=length)
-    mixed_level = writer.add_fill(render(x, r, s, length=length, side=side,
-                                         facing_wall=FACING_WALL_UNTURNED, camera=camera,
-                                         seed=camera.seed * 100003 - 1))
+    mixed_level = writer.add_fill(_photograph(piece, piece.positions, None, 0, config, camera,
+                                              length=length, side=side)[0])
 
     for t_index, trial in enumerate(TRIALS):
         done = sorted(checkpoints.glob(f"{trial}_leg*.npz"))
@@ -533,11 +612,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
                 progress(start[0])
 
         def on_leg(leg, result, trial=trial, t_index=t_index):
-            x, r, s = tile(result.positions, piece.radii, piece.species,
-                           slice_length=config.slice_length, length=length)
-            photo = render(x, r, s, length=length, side=side, facing_wall=leg["facing_wall"],
-                           camera=camera, tilt=leg["tilt"],
-                           seed=camera.seed * 100003 + 2 * leg["rock"] + t_index)
+            photo, (x, r, s) = _photograph(piece, result.positions, leg, t_index, config,
+                                           camera, length=length, side=side)
             wall, bulk = _profiles(photo.labels, x, r, s, side=side,
                                    facing_wall=leg["facing_wall"], rows=writer.grid[0])
             record = {**{f"wall_c_r{i}": v for i, v in enumerate(wall)},

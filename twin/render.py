@@ -146,6 +146,13 @@ class Camera:
         return {k: (list(map(list, v)) if k == "colours" else list(v) if isinstance(v, tuple)
                     else v) for k, v in asdict(self).items()}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "Camera":
+        """The camera :meth:`to_dict` wrote (a twin.toml ``[camera]`` table); options it does
+        not name (written by an older version) take their current defaults."""
+        return cls(**{k: (tuple(map(tuple, v)) if k == "colours" else tuple(v)
+                          if isinstance(v, list) else v) for k, v in data.items()})
+
 
 class Photograph:
     """A rendered photograph with its exact truth.

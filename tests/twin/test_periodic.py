@@ -13,7 +13,7 @@ from twin.cli import main
 from twin.errors import SimulationError
 from twin.experiments import ExperimentSpec
 from twin.periodic import (PeriodicConfig, build_slice, land, legs, near_base_fraction,
-                           periodic_experiment, run_leg, run_trial, tile)
+                           periodic_experiment, rephotograph, run_leg, run_trial, tile)
 from twin.protocol import STANDARD_GRAVITY, Protocol
 from twin.render import Camera
 
@@ -231,6 +231,18 @@ def test_experiment_folder_truth_verdict_and_resume(tmp_path):
     periodic_experiment(SPEC, out, config=TINY, camera=CAMERA, progress=calls.append)
     assert sum(calls) == 2 * SPEC.rocks  # 1 resumed + 1 rerun leg per trial
     pd.testing.assert_frame_equal(pd.read_csv(out / "truth.csv"), before)
+    # photographed again from the checkpoints: the run's own camera gives the same files;
+    # another camera other photographs with the same truth (rephotograph checks the labels)
+    again = rephotograph(out, tmp_path / "again")
+    for photo in [*out.glob("*/*/step_*.jpg"), out / "fill" / "fill.jpg"]:
+        assert (again / photo.relative_to(out)).read_bytes() == photo.read_bytes(), photo
+    assert (again / "truth.csv").read_bytes() == (out / "truth.csv").read_bytes()
+    assert find_images(again).images.shape[0] == 2 * SPEC.rocks
+    other = rephotograph(out, tmp_path / "other", camera=replace(CAMERA, noise_sigma=0.0))
+    assert (other / "control" / "left" / "step_000.jpg").read_bytes() != \
+        (out / "control" / "left" / "step_000.jpg").read_bytes()
+    with pytest.raises(SimulationError, match="twin.toml: not found"):
+        rephotograph(tmp_path / "again", tmp_path / "x")
     with pytest.raises(SimulationError, match="holds a different experiment"):
         periodic_experiment(replace(SPEC, seed=4), out, config=TINY, camera=CAMERA)
     with pytest.raises(SimulationError, match='spec.fidelity must be "periodic"'):
