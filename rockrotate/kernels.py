@@ -454,7 +454,7 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
 
 
 @njit(**JIT)
-def profile_crossing(profile, t, search_px, window, drop_fraction):
+def profile_crossing(profile, t, search_px, window, drop_fraction, tail_fraction):
     """``tube._crossing`` compiled: ``(True, edge offset [px])``, or ``(False, 0.0)`` when the
     profile holds no texture edge (same arithmetic, same result to the bit)."""
     n = t.size
@@ -486,11 +486,12 @@ def profile_crossing(profile, t, search_px, window, drop_fraction):
     if k + 1 >= n:
         return False, 0.0
     drop = start
+    tail = tail_fraction * profile[start]
     while drop < k:
         inner = profile[drop]
         for q in range(max(0, drop + 1 - back), drop + 1):
             inner = max(inner, profile[q])
-        if profile[drop + 1] < drop_fraction * inner:
+        if profile[drop + 1] < tail or profile[drop + 1] < drop_fraction * inner:
             break
         drop += 1
     if k - drop > back:

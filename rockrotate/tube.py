@@ -160,10 +160,12 @@ _COARSE_EVERY = 4         # first pass: every 4th profile line (1 px apart) [-]
 _FINE_MARGIN = 4.0        # all lines within this of the first pass's edges are sampled [px]
 _EDGE_WINDOW = 2.0        # texture "just inside" a line: within this [px]
 _EDGE_DROP = 0.25         # a line below this fraction of that texture ends the interior [-]
+_TAIL_FRACTION = 0.1      # ... or below this fraction of the interior's texture [-]
 _INNER_SEARCH = 2.0       # profiles reach this many search_px inside a side [-]
 _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its grey [-]
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
-_GAP_MATCH = 20.0         # an empty band looks like the gaps: within this of their level [grey]
+_GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
+_BAND_TEXTURE = 0.3       # ... and is at most this textured, relative to the bed's edge [-]
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -383,7 +385,8 @@ def _crossing(profile, t, search_px):
     is where the profile crosses halfway between the floor and the texture just inside.
     Compiled: ``kernels.profile_crossing`` (:func:`_crossing_py` is this in NumPy).
     """
-    found, edge = profile_crossing(profile, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP)
+    found, edge = profile_crossing(profile, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP,
+                                   _TAIL_FRACTION)
     return float(edge) if found else None
 
 
@@ -403,11 +406,13 @@ def _crossing_py(profile, t, search_px):
     if k + 1 >= t.size:
         return None
     # a long tail above the surroundings' level that begins with a sudden drop (below
-    # _EDGE_DROP of the texture within _EDGE_WINDOW inside) is a noisy wall next to the beads
-    # (a distant backdrop smoother than it sets the level), not bead texture: stop at the drop
+    # _EDGE_DROP of the texture within _EDGE_WINDOW inside) or falls below _TAIL_FRACTION of
+    # the interior's texture is a noisy or JPEG-ringing wall next to the beads (a distant
+    # backdrop smoother than it sets the level), not bead texture: stop there
     drop = start
-    while drop < k and profile[drop + 1] >= _EDGE_DROP * profile[max(0, drop + 1 - back):
-                                                                  drop + 1].max():
+    tail = _TAIL_FRACTION * profile[start]
+    while drop < k and profile[drop + 1] >= tail and \
+            profile[drop + 1] >= _EDGE_DROP * profile[max(0, drop + 1 - back):drop + 1].max():
         drop += 1
     if k - drop > back:
         k = drop
@@ -424,35 +429,38 @@ def _crossing_py(profile, t, search_px):
 def _wall_edge(lines: _Lines, j: int, edge: float, search_px: float):
     """Offset of the tube wall beyond a bed that stops short of it, or None.
 
-    Where the bed does not fill the tube (its empty top), the texture ends at the bed's
-    surface, and the tube continues as an untextured band that shows what the gaps between
-    the beads show (the backdrop through the tube). Segment ``j``'s wall is there when,
-    walking outwards from ``edge`` + 1.5 px, the lines stay smooth (as smooth as
-    :func:`_crossing` finds the surroundings), the band starts within ``_GAP_MATCH`` of the
-    gaps' level (the dark level of the bed's lines 1-6 px inside ``edge``), and its mean then
-    steps by at least ``_WALL_STEP``: the wall's edge is where the mean crosses halfway.
+    Where the bed does not fill the tube (its empty top, or an end), the texture ends at the
+    bed's surface and the tube goes on as a band that shows what the gaps between the beads
+    show: the backdrop through the tube, or beads further back, shadowed, faintly textured.
+    Segment ``j``'s wall is there when the lines from ``edge`` + 1.5 px outwards (the edge's
+    blurred tail before that may look like anything) stay within ``_GAP_MATCH`` of the gaps'
+    level (the darkest of the dark levels of the bed's lines 1-8 px inside ``edge``) and at
+    most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
+    :func:`_crossing` finds the surroundings), until the mean steps by at least ``_WALL_STEP``
+    from a line at the gaps' level 0.5 px or more beyond ``edge``: the wall's edge is where
+    the mean crosses halfway.
     """
     t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
-    inside = (t < edge - 1.0) & (t >= edge - 6.0)
-    beyond = np.flatnonzero(t > edge + 1.5)
-    if not inside.any() or beyond.size < 2:
+    inside = (t < edge - 1.0) & (t >= edge - 8.0)
+    beyond = np.flatnonzero(t > edge + 0.5)
+    if not inside.any() or beyond.size < 2 or beyond[0] == 0:
         return None
     floor = float(np.median(std[t >= search_px / 2]))
-    quiet = floor + max(3.0, 0.5 * floor)
-    band = float(mean[beyond[0]])
-    if abs(band - float(np.median(lines.dark[inside, j]))) > _GAP_MATCH:
-        return None
-    for n, k in enumerate(beyond):
-        if std[k] > quiet:
-            return None
-        if abs(mean[k] - band) >= _WALL_STEP:
-            if n == 0:
-                return None
-            outer = float(mean[min(k + 2, t.size - 1)])
+    faint = max(floor + max(3.0, 0.5 * floor), _BAND_TEXTURE * float(std[inside].max()))
+    gaps = float(lines.dark[inside, j].min())
+    for k in beyond:
+        if t[k - 1] > edge + 0.5 and abs(mean[k - 1] - gaps) <= _GAP_MATCH and \
+                abs(mean[k] - mean[k - 1]) >= _WALL_STEP / 2 and \
+                abs(mean[min(k + 1, t.size - 1)] - mean[k - 1]) >= _WALL_STEP:
+            # the step (sharp: half of it within one line): halfway between the band's last
+            # line and the wall 2 lines on
+            band, outer = float(mean[k - 1]), float(mean[min(k + 2, t.size - 1)])
             mid = 0.5 * (band + outer)
-            a, b = mean[k - 1] - mid, mean[k] - mid
-            f = a / (a - b) if a != b else 0.5
+            lo, hi = mean[k - 1] - mid, mean[k] - mid
+            f = lo / (lo - hi) if lo != hi else 0.5
             return float(t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1]))
+        if t[k] > edge + 1.5 and (abs(mean[k] - gaps) > _GAP_MATCH or std[k] > faint):
+            return None   # past the edge's blurred tail: not the gaps' look
     return None
 
 
@@ -473,7 +481,7 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length,
                                                 search_px, n_seg)
         hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
-        # a bed short of the wall: the wall's edge beyond it
+        # a bed short of the wall or the end cap: the wall's edge beyond it
         hits = [(c, e if (w := _wall_edge(lines, j, e, search_px)) is None else w)
                 for j, (c, e) in enumerate(hits) if e is not None]
         if not hits:

@@ -61,13 +61,16 @@ CAMERAS = {
 #: clipped pixels on "bottom" count as white again). Removing the 12,000 px (a test oracle)
 #: would leave -0.0047; no reach of the dark-disc rule found so far serves both this and the
 #: painter's black beads, whose lit faces sit off-centre and need about twice the reach.
+#: Session 6: the renderer draws the tube wall's rim and the tube finder no longer takes the
+#: rim's JPEG ringing or a bed's uneven end for the interior edge (corners 6-8 px -> <= 1.1 px
+#: off on the mixed pattern): black_white 0.025 (left and bottom; fit seeds spread it).
 #: Each known failure carries a ceiling just above its measured error: the test fails outright
 #: above it (a strict xfail would hide a regression - the shorter colour fit once took
 #: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
 #: fails when the setting meets the gate (then remove it here).
 KNOWN_FAILURES = {
-    "black_white": (0.045, "0.041 (bottom): the layer behind, beside the small black beads, "
-                           "reads black"),
+    "black_white": (0.03, "0.025 (left and bottom): the layer behind, beside the small black "
+                          "beads, reads black"),
 }
 
 
