@@ -35,11 +35,16 @@ RUN_MIN = 16                      # rows and columns this long or longer use the
 # A table entry is a label (0, 1, 2) or, in the tables of models with a dark colour (which
 # always classify with the context rule on), the dark colour's label with a flag: DISC_FLAG
 # for its dim shading, that colour only on a dark bead's disc, HIGHLIGHT_FLAG for a bright
-# "neither", that colour only where it encloses it (:func:`_flagged_label`)
+# "neither", that colour only where it encloses it, FACE_FLAG for its lit shading, that colour
+# only where its bead surrounds it (:func:`_flagged_label`)
 LABEL_MASK = 3
 DISC_FLAG = 4
 HIGHLIGHT_FLAG = 8
 CLIPPED = 16                      # a label run's mark of a clipped pixel (_clipped_label)
+FACE_FLAG = 32                    # the dark colour's lit shading: a lit face only inside its
+                                  # bead (:func:`_on_face`)
+GLINT_FLAG = 64                   # the light colour's dim shading: the dark colour where that
+                                  # encloses it (a highlight on a dark bead, :func:`_enclosed`)
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="always")
@@ -85,9 +90,16 @@ def _context_label(img, row, col, acc, packed, lut, o1, o2, o3, s, context):
         c = col + dc
         if 0 <= r < h and 0 <= c < w:
             e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
-            if e == want or e == DISC_FLAG | want:
+            if _shaded(e, want):
                 hits += 1
     return want if hits >= 3 else 0
+
+
+@njit(**JIT)
+def _shaded(e, want):
+    """True when table entry ``e`` is colour ``want``'s own shading: plain, or flagged dim
+    (``DISC_FLAG``) or lit (``FACE_FLAG``), not a flagged highlight."""
+    return (e & LABEL_MASK) == want and (e & HIGHLIGHT_FLAG) == 0
 
 
 @njit(**JIT)
@@ -115,12 +127,33 @@ def _enclosed(img, row, col, want, packed, lut, o1, o2, o3, s, d):
             r, c = _probe(row, col, n, ring * d)
             if 0 <= r < h and 0 <= c < w:
                 e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
-                if ring == 1 and e == other:
+                if ring == 1 and (e & LABEL_MASK) == other:
                     return False
-                if e == want or e == DISC_FLAG | want:
+                if _shaded(e, want):
                     hits += 1
                     break
     return hits >= 3
+
+
+@njit(**JIT)
+def _on_face(img, row, col, want, packed, lut, o1, o2, o3, s, d):
+    """True when pixel (row, col), of colour ``want``'s lit shading, lies on a lit face of
+    that colour: fewer than two of the four pixels ``d`` px away in the axis directions have
+    the other bead colour's entry. A bead's lit face lies inside its disc: with ``d`` about
+    half the bead radius at most one probe (outwards) leaves the disc from all but its
+    outermost pixels. A patch of the layer behind (light beads in shadow) or a light bead's
+    blurred rim as bright, seen in a gap, has light beads on two sides or more."""
+    h = img.shape[0]
+    w = img.shape[1]
+    other = 3 - want
+    hits = 0
+    for n in range(4):
+        r, c = _probe(row, col, n, d)
+        if 0 <= r < h and 0 <= c < w:
+            e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
+            if (e & LABEL_MASK) == other:
+                hits += 1
+    return hits < 2
 
 
 @njit(nogil=True, cache=True, error_model="numpy", inline="never")
@@ -130,9 +163,13 @@ def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
 
     ``HIGHLIGHT_FLAG`` (neither, at least as bright as the dark colour's core): ``want`` when
     that colour encloses the pixel (:func:`_enclosed`: a highlight on a dark bead), else 0.
-    ``DISC_FLAG`` (the dark colour's dim shading): ``want`` when one of the pixels ``d`` and
-    ``3 d / 2`` px away in 8 directions is a lit face of that colour - its entry is ``want``
-    itself, or an enclosed highlight -, else 0 (a void, or the shadowed layer behind). With
+    ``GLINT_FLAG`` (the light colour ``want``'s dim shading, as bright as a highlight on a
+    dark bead): the dark colour ``3 - want`` when that encloses the pixel, else ``want``.
+    ``FACE_FLAG`` (the dark colour's lit shading): ``want`` on a lit face (:func:`_on_face`),
+    else 0. ``DISC_FLAG`` (the dark colour's dim shading): ``want`` when one of the pixels
+    ``d`` and ``3 d / 2`` px away in 8 directions is a lit face of that colour - its entry is
+    ``want`` itself or a lit face, or an enclosed highlight -, else 0 (a void, or the shadowed
+    layer behind). With
     ``d`` about half the dark beads' radius (``measure``'s probe distance) that reaches about
     0.8 radii: a bead's dim rim lies within half a radius of its lit face (to 0.4-0.6 r in
     painted and rendered photographs), the gaps beside it mostly further.
@@ -140,6 +177,11 @@ def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
     want = entry & LABEL_MASK
     if entry & HIGHLIGHT_FLAG:
         return want if _enclosed(img, row, col, want, packed, lut, o1, o2, o3, s, d) else 0
+    if entry & GLINT_FLAG:
+        dark = 3 - want
+        return dark if _enclosed(img, row, col, dark, packed, lut, o1, o2, o3, s, d) else want
+    if entry & FACE_FLAG:
+        return want if _on_face(img, row, col, want, packed, lut, o1, o2, o3, s, d) else 0
     h = img.shape[0]
     w = img.shape[1]
     for a in (d, (3 * d) // 2):
@@ -147,8 +189,10 @@ def _flagged_label(img, row, col, entry, packed, lut, o1, o2, o3, s, d):
             r, c = _probe(row, col, n, a)
             if 0 <= r < h and 0 <= c < w:
                 e = _bin_label(_pixel_sum(img, packed, r, c), lut, o1, o2, o3, s)
-                if e == want or (e == HIGHLIGHT_FLAG | want
-                                 and _enclosed(img, r, c, want, packed, lut, o1, o2, o3, s, d)):
+                if (e == want or (e == FACE_FLAG | want
+                                  and _on_face(img, r, c, want, packed, lut, o1, o2, o3, s, d))
+                        or (e == HIGHLIGHT_FLAG | want
+                            and _enclosed(img, r, c, want, packed, lut, o1, o2, o3, s, d))):
                     return want
     return 0
 
@@ -174,7 +218,7 @@ def _clipped_label(img, row, col, packed, lut, o1, o2, o3, s, d):
             if acc >= SAT_FLAG:
                 continue
             e = lut[_lut_index(acc, o1, o2, o3, s)]
-            if e < HIGHLIGHT_FLAG:
+            if (e & HIGHLIGHT_FLAG) == 0:
                 label = e & LABEL_MASK
                 hits_a += label == 1
                 hits_b += label == 2
@@ -282,7 +326,7 @@ def _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3, context, lab
         # highlight neither, as the plain table would have them)
         for t in range(k):
             if labs[t] > LABEL_MASK:
-                labs[t] = labs[t] & LABEL_MASK if labs[t] < HIGHLIGHT_FLAG else 0
+                labs[t] = labs[t] & LABEL_MASK if (labs[t] & HIGHLIGHT_FLAG) == 0 else 0
     n_a = 0
     n_b = 0
     for t in range(t0, k, pitch):

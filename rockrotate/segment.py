@@ -45,7 +45,10 @@ Such pixels are that colour only on a dark bead's disc: a dim one when a lit fac
 colour (brighter than its core by ``LIT_ABOVE_CORE``) lies within about a bead radius, a
 bright one when the colour encloses it (the dark-disc rule: flagged table entries that
 ``kernels.classify_tube`` resolves from the pixels around, at the bead-size check's probe
-distance).
+distance). With one hue for both (black and white) a light bead in shadow or blurred has the
+dark colour's look too: the dark colour's lit pixels count only inside a bead of theirs (not
+in a gap between light beads), and a light pixel as dim as a highlight on a dark bead is
+that dark colour where it encloses it.
 
 Without given
 colours A is the colour whose lit bead faces are smaller; with ``colors`` the colours are
@@ -374,12 +377,18 @@ def _lookup_table_cached(model):
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
     if model.dark_floor is not None:
-        _flag_dim_dark(lut, axes, int(model.dark_floor[0]), float(model.dark_floor[2]))
+        dark = int(model.dark_floor[0])
+        light = arr["classes"] == 3 - dark
+        # the lit-face and glint rules only where hue cannot tell a light bead in shadow, or
+        # blurred, from the dark colour (black and white)
+        light_w = (float(np.average(arr["means"][light, 2], weights=arr["weights"][light]))
+                   if light.any() and model.cores is None else None)
+        _flag_dim_dark(lut, axes, dark, float(model.dark_floor[2]), light_w)
     lut.setflags(write=False)
     return lut, axes
 
 
-def _flag_dim_dark(lut, axes, label: int, core_w: float) -> None:
+def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) -> None:
     """Flag the bins that a dark colour's beads decide by their surroundings (in place).
 
     The dark colour's bins dimmer than its lit faces (``core_w + LIT_ABOVE_CORE``) get
@@ -388,8 +397,17 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float) -> None:
     as a black bead's rim. The "neither" bins at least as bright as its core get
     ``kernels.HIGHLIGHT_FLAG`` and its label: such a pixel (a highlight) is that colour where
     the colour encloses it (``kernels._flagged_label``).
+
+    With ``light_w`` (the light colour's mean shading; given for two colours of one hue, such
+    as black and white, where hue cannot tell a light bead in shadow or blurred from the dark
+    colour): the dark colour's brighter bins get ``kernels.FACE_FLAG``, such a pixel is a lit
+    face only inside its bead (the layer behind, light beads in shadow, and a light bead's
+    blurred rim reach a dark colour's lit shading too, but in gaps between light beads), and
+    the light colour's bins between the dark core and ``light_w`` get ``kernels.GLINT_FLAG``:
+    a highlight on a dark bead is as bright as a light bead's shaded rim, and is the dark
+    colour where that encloses it.
     """
-    from .kernels import DISC_FLAG, HIGHLIGHT_FLAG
+    from .kernels import DISC_FLAG, FACE_FLAG, GLINT_FLAG, HIGHLIGHT_FLAG
 
     w_lo, w_scale = axes[2], axes[3]
     centres = w_lo + (np.arange(lut.shape[2]) + 0.5) / w_scale
@@ -401,6 +419,15 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float) -> None:
     block = lut[:, :, bright]
     block[block == 0] = HIGHLIGHT_FLAG | label
     lut[:, :, bright] = block
+    if light_w is None:
+        return
+    block = lut[:, :, ~dim]
+    block[block == label] |= FACE_FLAG
+    lut[:, :, ~dim] = block
+    glint = bright & (centres < light_w)
+    block = lut[:, :, glint]
+    block[block == 3 - label] |= GLINT_FLAG
+    lut[:, :, glint] = block
 
 
 def _flat_surfaces_neither(lut, axes, means, prec, log_norms, classes, surfaces) -> None:

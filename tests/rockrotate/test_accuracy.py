@@ -211,11 +211,7 @@ def test_clean_sweep_over_more_seeds(check):
 #: ceilings (I_s, fraction_a) sit just above the measured errors, so a regression fails the
 #: test outright (a strict xfail would hide it); between the ceilings and the gates it xfails,
 #: and a case that meets the gates fails until its entry is removed.
-KNOWN_SWEEP_FAILURES = {
-    "black_white": ((0.03, 0.015), "I_s off by up to 0.026 (streamwise seed 10: the blurred "
-                                   "rim of each white bead against a void has the black beads' "
-                                   "brightness and reads black), fraction_a by up to 0.009"),
-}
+KNOWN_SWEEP_FAILURES: dict = {}
 
 
 @pytest.mark.slow

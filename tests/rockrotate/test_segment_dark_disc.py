@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from rockrotate.grid import cell_index
-from rockrotate.kernels import DISC_FLAG, FIX_BITS, HIGHLIGHT_FLAG, classify_tube
+from rockrotate.kernels import (DISC_FLAG, FACE_FLAG, FIX_BITS, GLINT_FLAG, HIGHLIGHT_FLAG,
+                               classify_tube)
 from rockrotate.measure import _packed_tables
 from rockrotate.segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO, log_table
 from rockrotate.tube import TubeGeometry
@@ -137,3 +138,52 @@ def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
     assert classes[0] == 0
     # black's core is its lit face (2), not the as heavy dim component (1)
     assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.862)
+
+
+RIM = 160     # a white bead's shaded rim, and a highlight on a black bead as bright
+
+
+def _lut_faces():
+    """:func:`_lut` with the lit range flagged a lit face (``FACE_FLAG``) and the range
+    around ``RIM`` flagged white's dim shading (``GLINT_FLAG``), as ``segment`` flags them."""
+    lut = _lut()
+    lut[lut == 1] = FACE_FLAG | 1
+    lo, hi = (_bin(GLINT) + _bin(RIM)) // 2, (_bin(RIM) + _bin(WHITE)) // 2
+    lut[:, :, lo:hi] = GLINT_FLAG | 2
+    return lut
+
+
+def test_a_lit_face_counts_inside_its_bead_and_a_glint_on_it_is_the_dark_colour():
+    # a black bead (rim, lit face, a highlight as bright as a white bead's rim), a patch of
+    # the lit face's brightness in the gap between two white beads (the layer behind seen
+    # between light beads, or their blurred rims), with a dim ring round it, and a white bead
+    # with a shaded rim
+    img = np.full((60, 200, 3), VOID, np.uint8)
+    _disc(img, 30, 30, 9, DIM)
+    _disc(img, 29, 29, 6.5, LIT)
+    _disc(img, 28, 28, 1.5, RIM)
+    _disc(img, 30, 93, 9, WHITE)
+    _disc(img, 30, 117, 9, WHITE)
+    _disc(img, 30, 105, 3, DIM)
+    _disc(img, 30, 105, 2, LIT)
+    _disc(img, 30, 165, 10, RIM)
+    _disc(img, 30, 165, 7, WHITE)
+    w_core = _bin(LIT) << FIX_BITS
+    labels, counts = _classify(classify_tube, img, _lut_faces(), (1, w_core, 5))
+    yy, xx = np.mgrid[0:60, 0:200]
+
+    def disc(cy, cx, r):
+        return (yy - cy) ** 2 + (xx - cx) ** 2 < r * r
+
+    assert np.all(labels[disc(30, 30, 9)] == 1)            # rim, lit face and its glint
+    gap = disc(30, 105, 3)
+    assert np.all(labels[gap] == 0)                        # no bead of its own around it
+    assert np.all(labels[disc(30, 165, 10)] == 2)          # a white bead's rim stays white
+    assert np.all(labels[(disc(30, 93, 9) | disc(30, 117, 9)) & ~gap] == 2)
+    _, fast = _classify(classify_tube, img, _lut_faces(), (1, w_core, 5), write_labels=False)
+    assert fast[:, 0].sum() == np.sum(labels == 1) and fast[:, 1].sum() == np.sum(labels == 2)
+    plain, _ = _classify(classify_tube.py_func, img, _lut_faces(), (1, w_core, 5))
+    np.testing.assert_array_equal(plain, labels)
+    # without the rule: lit faces are the dark colour, glints the light one
+    off, _ = _classify(classify_tube, img, _lut_faces(), (0, 0, 5))
+    assert np.all(off[disc(30, 105, 2)] == 1) and np.all(off[disc(28, 28, 1.5)] == 2)
