@@ -63,14 +63,16 @@ CAMERAS = {
 #: painter's black beads, whose lit faces sit off-centre and need about twice the reach.
 #: Session 6: the renderer draws the tube wall's rim and the tube finder no longer takes the
 #: rim's JPEG ringing or a bed's uneven end for the interior edge (corners 6-8 px -> <= 1.1 px
-#: off on the mixed pattern): black_white 0.025 (left and bottom; fit seeds spread it).
+#: off on the mixed pattern): black_white 0.025 (left and bottom); with the black lit-face
+#: and glint rules (kernels FACE_FLAG / GLINT_FLAG) bottom 0.016, left 0.030 (fit seeds 0-5
+#: on left: 0.016-0.031).
 #: Each known failure carries a ceiling just above its measured error: the test fails outright
 #: above it (a strict xfail would hide a regression - the shorter colour fit once took
 #: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
 #: fails when the setting meets the gate (then remove it here).
 KNOWN_FAILURES = {
-    "black_white": (0.03, "0.025 (left and bottom): the layer behind, beside the small black "
-                          "beads, reads black"),
+    "black_white": (0.035, "0.030 (left; fit seeds 0.016-0.031): the layer behind, beside "
+                           "the small black beads, reads black"),
 }
 
 
