@@ -9,7 +9,7 @@ from rockrotate.errors import RockrotateError
 
 from .errors import SimulationError
 
-COMMANDS = ("collide", "bench", "experiment", "sweep")
+COMMANDS = ("collide", "bench", "experiment", "sweep", "rephotograph")
 DESCRIPTION = "DEM digital twin of the rock-and-rotate experiment."
 
 

@@ -495,43 +495,66 @@ def _photograph(piece: PeriodicSlice, positions, leg: dict | None, t_index: int,
                   seed=camera.seed * 100003 + 2 * leg["rock"] + t_index), (x, r, s)
 
 
-def rephotograph(run, out, *, camera=None) -> Path:
-    """Photograph a finished periodic run again, from its checkpoints, without re-simulating.
+#: Camera options that change the label images (the others only change the photograph's looks).
+_LABEL_OPTIONS = ("px_per_mm", "depth_of_field", "behind_depth", "label_behind")
 
-    ``run`` is a folder :func:`periodic_experiment` finished (its twin.toml and every leg's
-    end state under ``checkpoints/``). The slice is rebuilt from twin.toml (same seed: the
-    same beads), every leg's photograph is rendered with ``camera`` (default: the run's camera
-    as the current renderer reads it; options the run's version did not have take their
-    defaults) into ``out`` with the fill, label images, truth.csv and experiment.toml, so
-    that ``rockrotate analyze out`` measures it. The label images must equal the run's (the
-    truth does not depend on the camera's looks): otherwise a SimulationError names the first
-    that differs. Returns ``out``.
-    """
+
+def _run_meta(run: Path) -> dict:
+    """A finished periodic run's twin.toml, or a SimulationError naming what is missing."""
     import sys
-
-    import cv2
-    from rockrotate.io.write import write_bytes, write_text
-
-    from .experiments import ExperimentSpec, FolderWriter, experiment_toml
-    from .protocol import TRIALS
-    from .render import Camera
-    from .units import CM, MM
 
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover
         import tomli as tomllib
 
-    run, out = Path(run), Path(out)
-    toml_path = run / "twin.toml"
+    toml_path = Path(run) / "twin.toml"
     if not toml_path.is_file():
         raise SimulationError(f"{toml_path}: not found (not a finished periodic run)")
     meta = tomllib.loads(toml_path.read_text(encoding="utf-8"))
-    if "periodic_rung" not in meta:
-        raise SimulationError(f"{toml_path}: no [periodic_rung] table (not a periodic run)")
+    if "periodic_rung" not in meta or "camera" not in meta:
+        raise SimulationError(f"{toml_path}: no [periodic_rung] and [camera] tables (not a "
+                              "periodic run)")
+    return meta
+
+
+def run_camera(run):
+    """The camera a finished periodic run photographed with, as the current renderer reads it
+    (options the run's version did not have take their defaults)."""
+    from .render import Camera
+
+    try:
+        return Camera.from_dict(_run_meta(Path(run))["camera"])
+    except TypeError as error:
+        raise SimulationError(f"{Path(run) / 'twin.toml'}: [camera]: {error}") from None
+
+
+def rephotograph(run, out, *, camera=None) -> Path:
+    """Photograph a finished periodic run again, from its checkpoints, without re-simulating.
+
+    ``run`` is a folder :func:`periodic_experiment` finished (its twin.toml and every leg's
+    end state under ``checkpoints/``). The slice is rebuilt from twin.toml (same seed: the
+    same beads), every leg's photograph is rendered with ``camera`` (default:
+    :func:`run_camera`) into ``out`` with the fill, the label images, truth.csv (I_s and the
+    near-wall profiles of the new label images, the run's leg records) and experiment.toml, so
+    that ``rockrotate analyze out`` measures it. With the run's scale and layers the label
+    images must equal the run's (the truth does not depend on the camera's looks): otherwise a
+    SimulationError names the first that differs. Returns ``out``.
+    """
+    import cv2
+    from rockrotate.io.write import write_csv, write_text
+
+    from .experiments import ExperimentSpec, FolderWriter, _profiles, experiment_toml
+    from .protocol import TRIALS
+    from .units import CM, MM
+
+    run, out = Path(run), Path(out)
+    meta = _run_meta(run)
     spec = ExperimentSpec(**meta["experiment"])
     config = PeriodicConfig(**meta["periodic_rung"])
-    camera = camera or Camera.from_dict(meta["camera"])
+    before = run_camera(run)
+    camera = camera or before
+    same_truth = all(getattr(camera, name) == getattr(before, name) for name in _LABEL_OPTIONS)
     side, length = spec.height_cm * CM, spec.length_cm * CM
     piece = build_slice(small_diameter=spec.small_mm * MM, large_diameter=spec.large_mm * MM,
                         side=side, length=length, concentration=spec.concentration,
@@ -539,6 +562,7 @@ def rephotograph(run, out, *, camera=None) -> Path:
     writer = FolderWriter(out, spec)
     writer.add_fill(_photograph(piece, piece.positions, None, 0, config, camera,
                                 length=length, side=side)[0])
+    walls = {}
     for t_index, trial in enumerate(TRIALS):
         for leg in legs(trial, spec.rocks, spec.protocol(trial)):
             state = run / "checkpoints" / f"{trial}_leg{leg['rock']:03d}.npz"
@@ -546,16 +570,24 @@ def rephotograph(run, out, *, camera=None) -> Path:
                 raise SimulationError(f"{state}: not found (the run is not finished)")
             with np.load(state) as saved:
                 positions = saved["positions"].copy()
-            photo, _ = _photograph(piece, positions, leg, t_index, config, camera,
-                                   length=length, side=side)
-            truth = writer.label_path(trial, leg["side"], leg["step"]).relative_to(out)
-            labels = cv2.imread(str(run / truth), cv2.IMREAD_UNCHANGED)
-            if labels is not None and not np.array_equal(labels, photo.labels):
-                raise SimulationError(f"{run / truth}: the re-rendered label image differs "
-                                      "(the slice was not rebuilt as the run built it)")
+            photo, (x, r, s) = _photograph(piece, positions, leg, t_index, config, camera,
+                                           length=length, side=side)
+            truth = run / writer.label_path(trial, leg["side"], leg["step"]).relative_to(out)
+            if same_truth:
+                labels = cv2.imread(str(truth), cv2.IMREAD_UNCHANGED)
+                if labels is not None and not np.array_equal(labels, photo.labels):
+                    raise SimulationError(f"{truth}: the re-rendered label image differs "
+                                          "(the slice was not rebuilt as the run built it)")
+            wall, _ = _profiles(photo.labels, x, r, s, side=side,
+                                facing_wall=leg["facing_wall"], rows=writer.grid[0])
+            walls[(trial, leg["side"], leg["step"])] = wall
             writer.add(trial, leg["side"], leg["step"], photo)
+    table = truth_table(writer, spec, run / "checkpoints")
+    for i, key in enumerate(zip(table["trial"], table["side"], table["step"])):
+        for row, value in enumerate(walls[key]):
+            table.loc[i, f"wall_c_r{row}"] = value
+    write_csv(out / "truth.csv", table)
     write_text(out / "experiment.toml", experiment_toml(spec))
-    write_bytes(out / "truth.csv", (run / "truth.csv").read_bytes())
     return out
 
 

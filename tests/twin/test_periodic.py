@@ -255,6 +255,14 @@ def test_cli_experiment_and_sweep_at_the_periodic_rung(tmp_path, capsys):
     assert main(["experiment", "--length-cm", "3", *args, "--out", str(tmp_path / "e")]) == 0
     assert "periodic rung, 1 rocks per trial" in capsys.readouterr().err
     assert (tmp_path / "e" / "verdict.json").exists()
+    # photographed again at another scale and without the wall's rim
+    again = ["rephotograph", str(tmp_path / "e"), "--out", str(tmp_path / "r")]
+    assert main([*again, "--px-per-mm", "3", "--wall-mm", "0"]) == 0
+    photo = cv2.imread(str(tmp_path / "r" / "control" / "right" / "step_000.jpg"))
+    assert photo.shape[:2] == (36 + 2 * 24, 90 + 2 * 24)   # 1.2 x 3 cm at 3 px/mm, margins
+    capsys.readouterr()
+    assert main([*again, "--jpeg-quality", "101"]) == 1
+    assert "jpeg_quality" in capsys.readouterr().err
     sweep = ["--size-ratios", "2/3", "--lengths-cm", "3", "--height-cm", "1.2", "--rocks",
              "1", "--seed", "3", "--fidelity", "periodic", "--slice-cm", "1", "--no-progress"]
     assert main(["sweep", *sweep, "--out", str(tmp_path / "s")]) == 0
