@@ -361,6 +361,51 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     """
     if lut.shape[0] != N_U * N_U * N_W or pitch < 1:
         return -1
+    ends = _run_ends(col_cell)
+    n_blocks = min(row_cell.shape[0], 64)
+    outside = 0
+    for blk in prange(n_blocks):
+        outside += _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell,
+                                   row_counts, labels, write_labels, brightness, context, pitch,
+                                   ends, blk, n_blocks)
+    return outside
+
+
+@njit(**JIT)
+def classify_tube_serial(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
+                         labels, write_labels, brightness, context, pitch):
+    """:func:`classify_tube` on the calling thread alone (the same blocks in order, the same
+    result): for a worker thread while another thread runs a parallel kernel."""
+    if lut.shape[0] != N_U * N_U * N_W or pitch < 1:
+        return -1
+    ends = _run_ends(col_cell)
+    n_blocks = min(row_cell.shape[0], 64)
+    outside = 0
+    for blk in range(n_blocks):
+        outside += _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell,
+                                   row_counts, labels, write_labels, brightness, context, pitch,
+                                   ends, blk, n_blocks)
+    return outside
+
+
+@njit(**JIT)
+def _run_ends(col_cell):
+    """Per tube column, the first column after it in another cell (a run ends at a cell's
+    last column)."""
+    n_cols = col_cell.shape[0]
+    ends = np.empty(n_cols, dtype=np.int64)
+    if n_cols > 0:
+        ends[n_cols - 1] = n_cols
+    for j in range(n_cols - 2, -1, -1):
+        ends[j] = j + 1 if col_cell[j + 1] != col_cell[j] else ends[j + 1]
+    return ends
+
+
+@njit(**JIT)
+def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
+                    labels, write_labels, brightness, context, pitch, ends, blk, n_blocks):
+    """Tube rows ``blk * n_rows // n_blocks`` up to the next block's of :func:`classify_tube`;
+    returns the counted pixels outside the image."""
     off = pitch // 2
     n_rows = row_cell.shape[0]
     n_cols = col_cell.shape[0]
@@ -376,81 +421,71 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     some_labels = write_labels
     j_step = 1 if some_labels or ctx_label > 0 else pitch
     j_first = off if j_step > 1 else 0
-    # a run ends at a cell's last column
-    ends = np.empty(n_cols, dtype=np.int64)
-    if n_cols > 0:
-        ends[n_cols - 1] = n_cols
-    for j in range(n_cols - 2, -1, -1):
-        ends[j] = j + 1 if col_cell[j + 1] != col_cell[j] else ends[j + 1]
-    n_blocks = min(n_rows, 64)
-    outside = 0
-    for blk in prange(n_blocks):
-        shift = np.empty(n_cols, dtype=np.int64)
-        # scratch row for the context rule without a label image
-        lab_buf = np.empty(n_cols if ctx_label > 0 else 1, dtype=np.uint8)
-        bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
-        miss = 0
-        for i in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
-            counted = i % pitch == off
-            # a row off the counting lattice is walked only for its labels
-            n_walk = n_cols if counted or some_labels else 0
-            q = (i + 0.5) / n_rows - 0.5
-            # the field along this row in fixed-point w bins, + 0.5 to round
-            c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
-            c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
-            c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
-            c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
-            # (counting alone reads the shift of the lattice's columns only)
-            for u in range((n_walk - j_first + j_step - 1) // j_step):
-                j = j_first + u * j_step
-                p = (j + 0.5) * inv_cols - 0.5
-                # rounded by truncating a positive number (vectorises)
-                shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
-            bx = ox + (i + 0.5) * cx + 0.5 * ax
-            by = oy + (i + 0.5) * cy + 0.5 * ay
-            counts = row_counts[i]
-            j = 0
-            while j < n_walk:
-                # floor() of a non-negative coordinate is its truncation; negative is outside
-                yf = by + j * ay
-                xf = bx + j * ax
-                dst = j if some_labels else -1
-                if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
-                    if counted and j % pitch == off:
-                        miss += 1
-                    if dst >= 0:
-                        labels[i, dst] = 0
-                        brightness[i, dst] = 0.0
-                    j += 1
-                    continue
-                row = int(yf)
-                col = int(xf)
-                cell = col_cell[j]
-                k = 1
-                if runs:
-                    k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, ends[j])
-                # the run's first counted pixel (k: none)
-                t0 = k
-                if counted:
-                    t0 = (off - j) % pitch
+    shift = np.empty(n_cols, dtype=np.int64)
+    # scratch row for the context rule without a label image
+    lab_buf = np.empty(n_cols if ctx_label > 0 else 1, dtype=np.uint8)
+    bright_buf = np.empty(lab_buf.shape[0], dtype=np.float32)
+    miss = 0
+    for i in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
+        counted = i % pitch == off
+        # a row off the counting lattice is walked only for its labels
+        n_walk = n_cols if counted or some_labels else 0
+        q = (i + 0.5) / n_rows - 0.5
+        # the field along this row in fixed-point w bins, + 0.5 to round
+        c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
+        c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
+        c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
+        c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
+        # (counting alone reads the shift of the lattice's columns only)
+        for u in range((n_walk - j_first + j_step - 1) // j_step):
+            j = j_first + u * j_step
+            p = (j + 0.5) * inv_cols - 0.5
+            # rounded by truncating a positive number (vectorises)
+            shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
+        bx = ox + (i + 0.5) * cx + 0.5 * ax
+        by = oy + (i + 0.5) * cy + 0.5 * ay
+        counts = row_counts[i]
+        j = 0
+        while j < n_walk:
+            # floor() of a non-negative coordinate is its truncation; negative is outside
+            yf = by + j * ay
+            xf = bx + j * ax
+            dst = j if some_labels else -1
+            if not (yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w):
+                if counted and j % pitch == off:
+                    miss += 1
                 if dst >= 0:
-                    n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                      context, labels[i], brightness[i], dst, 1.0 / fix_w,
-                                      w_lo, t0, pitch)
-                elif t0 >= k:
-                    n_ab = (0, 0)
-                elif ctx_label > 0:
-                    n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                      context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo,
-                                      t0, pitch)
-                else:
-                    n_ab = _count_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
-                                      t0, pitch, context[2])
-                counts[cell, 0] += n_ab[0]
-                counts[cell, 1] += n_ab[1]
-                j += k
-        outside += miss
-    return outside
+                    labels[i, dst] = 0
+                    brightness[i, dst] = 0.0
+                j += 1
+                continue
+            row = int(yf)
+            col = int(xf)
+            cell = col_cell[j]
+            k = 1
+            if runs:
+                k = _run_length(j, n_cols, xf, yf, ax, ay, bx, by, col, row, w, ends[j])
+            # the run's first counted pixel (k: none)
+            t0 = k
+            if counted:
+                t0 = (off - j) % pitch
+            if dst >= 0:
+                n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                  context, labels[i], brightness[i], dst, 1.0 / fix_w,
+                                  w_lo, t0, pitch)
+            elif t0 >= k:
+                n_ab = (0, 0)
+            elif ctx_label > 0:
+                n_ab = _label_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                  context, lab_buf, bright_buf, j, 1.0 / fix_w, w_lo,
+                                  t0, pitch)
+            else:
+                n_ab = _count_run(img, packed, lut, shift, row, col, j, k, o1, o2, o3,
+                                  t0, pitch, context[2])
+            counts[cell, 0] += n_ab[0]
+            counts[cell, 1] += n_ab[1]
+            j += k
+    return miss
 
 
 @njit(**JIT)

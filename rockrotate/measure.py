@@ -203,19 +203,20 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
     if order == "bgr":
         pix = pix[:, ::-1]
     sat = np.iinfo(rgb.dtype).max
-    ok = ~np.any(pix >= sat, axis=1)
+    ok = (pix[:, 0] < sat) & (pix[:, 1] < sat) & (pix[:, 2] < sat)
     pix = pix[ok]
     if pix.shape[0] < 50:
         raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
                               f"({pix.shape[0]}) to fit a colour model")
-    pq = np.stack([rc[inside][ok, 1] / n_cols - 0.5, rc[inside][ok, 0] / n_rows - 0.5], axis=1)
-    return _Sample(feat=features(pix), design=_design(pq), coef=np.zeros(_design(pq).shape[1]))
+    rc = rc[inside][ok]
+    design = _design(np.stack([rc[:, 1] / n_cols - 0.5, rc[:, 0] / n_rows - 0.5], axis=1))
+    return _Sample(feat=features(pix), design=design, coef=np.zeros(design.shape[1]))
 
 
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                         grid=(1, 1), labels: bool = False, brightness: bool = False,
-                        order: str = "rgb", pitch: int = 1):
+                        order: str = "rgb", pitch: int = 1, serial: bool = False):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -235,13 +236,16 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     pitch : int
         Counting lattice [px]: count every ``pitch``-th pixel of every ``pitch``-th tube row
         (``kernels.classify_tube``); the label image keeps every pixel.
+    serial : bool
+        Classify on the calling thread alone (``kernels.classify_tube_serial``, the same
+        result): for a worker thread while another runs a parallel kernel.
 
     Returns
     -------
     count_a, count_b : ndarray of shape (rows, cols), int64
     label_image : ndarray of shape tube.shape, uint8, or None
     """
-    from .kernels import classify_tube
+    from .kernels import classify_tube, classify_tube_serial
 
     rows, cols = grid
     row_cell, col_cell = cell_index(tube.shape, grid)
@@ -262,9 +266,9 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         context = np.array([int(model.dark_floor[0]),
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
-    status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
-                           row_cell, col_cell, row_counts, out, bool(labels), bright, context,
-                           int(pitch))
+    kernel = classify_tube_serial if serial else classify_tube
+    status = kernel(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets, row_cell,
+                    col_cell, row_counts, out, bool(labels), bright, context, int(pitch))
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
                               f"classification kernel")
@@ -588,21 +592,34 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         model = fit_samples([prep.sample], colors=colors, seed=seed)
         coef = prep.sample.coef
     checked, swap, radius = model, False, float("nan")
+    cell_px = prep.tube.height_px * prep.tube.length_px / (rows * cols)
+    ahead = None
     if calibration is None and colors is None:
+        if count_pitch_px is None and model.dark_floor is None and not return_labels:
+            # without a context rule the count needs the size check's answer only for its
+            # pitch, which is at most the cells' (count_pitch): count at that pitch on a
+            # worker thread meanwhile, kept when the check agrees
+            ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_px)
+            ahead = ahead_pitch, POOL.submit(classify_tube_frame, prep.rgb, prep.tube, model,
+                                             coef, grid=(rows, cols), order=prep.order,
+                                             pitch=ahead_pitch, serial=True)
         # which colour is the small beads' and how large they are, from a few tube windows
         checked, swap, radius = _size_check(model, [prep])
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
     if count_pitch_px is None:
-        pitch = count_pitch(radius, prep.tube.height_px * prep.tube.length_px / (rows * cols))
+        pitch = count_pitch(radius, cell_px)
     else:
         pitch = _checked_pitch(count_pitch_px)
     # without a context rule no label depends on another, and the exchanged model's table is
     # this table with labels 1 and 2 exchanged: count with it and exchange the counts
-    count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
-                                                   grid=(rows, cols), labels=return_labels,
-                                                   order=prep.order, pitch=pitch)
+    if ahead is not None and ahead[0] == pitch:
+        count_a, count_b, labels = ahead[1].result()
+    else:
+        count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
+                                                       grid=(rows, cols), labels=return_labels,
+                                                       order=prep.order, pitch=pitch)
     if swap:
         count_a, count_b = count_b, count_a
         labels = None if labels is None else _SWAP_LABELS[labels]

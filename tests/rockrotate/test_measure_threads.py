@@ -1,0 +1,66 @@
+"""The two-thread paths of measure_image give the one-thread results to the bit.
+
+``kernels.classify_tube_serial`` (the count on a worker thread) must equal the parallel
+``classify_tube``; the count that ``measure_image`` starts during the bead-size check, at the
+cells' pitch, must be kept only when the check's pitch is that pitch, and either way the
+counts must be those of counting at the check's pitch directly.
+"""
+import numpy as np
+import pytest
+
+import rockrotate.measure as measure
+from rockrotate.measure import _prepare, classify_tube_frame, measure_image
+from rockrotate.segment import fit_samples
+from rockrotate.tube import TubeGeometry
+
+
+@pytest.fixture(scope="module")
+def tilted(paint):
+    return paint(seed=5, pattern="partial", length_px=600, height_px=160, tilt_deg=12.0)
+
+
+@pytest.mark.parametrize("pitch", [1, 2, 3])
+@pytest.mark.parametrize("angle_deg", [0.0, 12.0])
+def test_serial_kernel_equals_the_parallel_one(tilted, pitch, angle_deg):
+    prep = _prepare(tilted.image, roi=None, scale=1.0)
+    model = fit_samples([prep.sample], seed=0)
+    tube = prep.tube
+    if angle_deg == 0.0:   # a level tube of the same size: the run path
+        tube = TubeGeometry(origin_xy=(40.0, 150.0), angle_deg=0.0, length_px=500,
+                            height_px=120)
+    for labels in (False, True):
+        want = classify_tube_frame(prep.rgb, tube, model, prep.sample.coef, grid=(3, 7),
+                                   labels=labels, brightness=labels, pitch=pitch)
+        got = classify_tube_frame(prep.rgb, tube, model, prep.sample.coef, grid=(3, 7),
+                                  labels=labels, brightness=labels, pitch=pitch, serial=True)
+        assert want[0].sum() + want[1].sum() > 0
+        for a, b in zip(want, got):
+            if a is None:
+                assert b is None
+            else:
+                np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("grid, ahead_pitch", [((1, 4), 3), ((1, 2), 4)])
+def test_count_ahead_is_kept_only_at_the_checked_pitch(paint, monkeypatch, grid, ahead_pitch):
+    # 1600 x 400 px, small beads of 7 px radius: the check's pitch is 3; cells of 160,000 px
+    # allow pitch 3 (the count ahead is kept), of 320,000 px pitch 4 (it is not: recounted)
+    image = paint(seed=5, pattern="partial", length_px=1600, height_px=400).image
+    fixed = measure_image(image, grid=grid, count_pitch_px=3)
+    calls = []
+    real = measure.classify_tube_frame
+
+    def spy(rgb, tube, *args, serial=False, pitch=1, **kwargs):
+        if tube.length_px > 1000:   # the whole tube, not a size-check window
+            calls.append((serial, pitch))
+        return real(rgb, tube, *args, serial=serial, pitch=pitch, **kwargs)
+
+    monkeypatch.setattr(measure, "classify_tube_frame", spy)
+    auto = measure_image(image, grid=grid)
+    assert auto.count_pitch == 3
+    want_calls = [(True, 3)] if ahead_pitch == 3 else [(True, 4), (False, 3)]
+    assert calls == want_calls
+    np.testing.assert_array_equal(auto.count_a, fixed.count_a)
+    np.testing.assert_array_equal(auto.count_b, fixed.count_b)
+    assert auto.intensity_of_segregation == fixed.intensity_of_segregation
+    assert auto.model == fixed.model
