@@ -22,7 +22,7 @@ from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of
                      lacey_index, useful_cells)
 from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
 from .segment import lookup_table, poly_matrix
-from .threads import POOL
+from .threads import POOL, shared_map
 from .tube import TubeGeometry, find_tube, tube_from_roi
 
 __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
@@ -386,8 +386,10 @@ def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
     return [(int(start), width) for start in np.unique(starts)]
 
 
-def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> list:
-    """The size-check windows' (labels, brightness), each classified on its own."""
+def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1,
+                        serial: bool = False) -> list:
+    """The size-check windows' (labels, brightness), each classified on its own (``serial``:
+    on the calling thread alone)."""
     tube = prep.tube
     windows = []
     for start, width in _size_windows(tube, widen):
@@ -395,22 +397,24 @@ def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> 
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
         _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                           brightness=True, order=prep.order)
+                                           brightness=True, order=prep.order, serial=serial)
         windows.append((lab, w))
     return windows
 
 
-def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
+def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False
+                  ) -> dict[int, list]:
     """Per colour (1, 2): the (typical lit-face area [px], whole faces seen, colour pixels)
     of each size-check window of one image that shows at least 5; the windows are widened
     ``SIZE_WIDEN`` times (once) when no colour shows 5 whole faces in any window (beads as
-    large as the window is wide)."""
+    large as the window is wide). ``serial``: the windows classified on this thread alone
+    (another thread is busy)."""
     for widen in (1, SIZE_WIDEN):
-        wins = _classified_windows(model, prep, widen)
+        wins = _classified_windows(model, prep, widen, serial)
         # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
-        # two threads, in window order
+        # the free threads, in window order
         tasks = [task for win in wins for task in _window_tasks(win)]
-        areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
+        areas = shared_map(lambda task: _lit_face_area(*task), tasks)
         faces = {1: [], 2: []}
         for k, (area, count, pixels) in zip((1, 2) * len(wins), areas):
             if count >= 5:
@@ -426,13 +430,14 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
     return _size_check(model, prepared)[0]
 
 
-def _size_check(model: ColourModel, prepared: list[_Prepared]
+def _size_check(model: ColourModel, prepared: list[_Prepared], *, serial: bool = False
                 ) -> tuple[ColourModel, bool, float]:
     """:func:`_size_ab`, whether it exchanged A and B, and the smaller beads' radius [px]
-    (NaN when neither colour showed enough beads)."""
+    (NaN when neither colour showed enough beads); ``serial``: its windows classified on the
+    calling thread alone (a worker is busy)."""
     faces = {1: [], 2: []}
     for prep in prepared:
-        for k, found in _window_faces(model, prep).items():
+        for k, found in _window_faces(model, prep, serial).items():
             faces[k].extend(found)
     typical, cross_section = {}, {}
     for k in (1, 2):
@@ -604,7 +609,7 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
                                              coef, grid=(rows, cols), order=prep.order,
                                              pitch=ahead_pitch, serial=True)
         # which colour is the small beads' and how large they are, from a few tube windows
-        checked, swap, radius = _size_check(model, [prep])
+        checked, swap, radius = _size_check(model, [prep], serial=ahead is not None)
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
