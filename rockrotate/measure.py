@@ -605,6 +605,9 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
             # pitch, which is at most the cells' (count_pitch): count at that pitch on a
             # worker thread meanwhile, kept when the check agrees
             ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_px)
+            # the table first, here: its build is a parallel kernel, which must not run on
+            # two threads at once (Numba's default threading layer)
+            lookup_table(model)
             ahead = ahead_pitch, POOL.submit(classify_tube_frame, prep.rgb, prep.tube, model,
                                              coef, grid=(rows, cols), order=prep.order,
                                              pitch=ahead_pitch, serial=True)
