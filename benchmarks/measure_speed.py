@@ -52,6 +52,40 @@ def best_time(call, repeats: int) -> tuple[float, object]:
     return best, result
 
 
+def stage_seconds(bgr, grid: tuple[int, int], repeats: int) -> dict:
+    """Best wall time [s] of each stage of ``measure_image(path)`` run on its own, on the
+    decoded BGR array (as a file is analysed): the tube, the colour sample, the fit, the
+    bead-size check and the count at the pitch it chooses. ``measure_image`` runs the count
+    during the size check (on the other thread), so the stages add up to more than it."""
+    import dataclasses
+    import math
+
+    import numpy as np
+
+    from rockrotate import measure, segment, tube as tube_module
+
+    tube = tube_module.find_tube(bgr)
+    sample = measure._draw_sample(bgr, tube, "bench", "bgr")
+
+    def fit():   # from the zero field each time: a fit updates its sample's field
+        fresh = dataclasses.replace(sample, coef=np.zeros_like(sample.coef))
+        return segment.fit_samples([fresh], seed=0), fresh
+
+    model, fitted = fit()
+    prep = measure._Prepared(rgb=bgr, name="bench", path=None, tube=tube, sample=fitted,
+                             order="bgr")
+    _, _, radius = measure._size_check(model, [prep])
+    pitch = measure.count_pitch(radius, tube.height_px * tube.length_px / math.prod(grid))
+    stages = dict(
+        find_tube=lambda: tube_module.find_tube(bgr),
+        sample=lambda: measure._draw_sample(bgr, tube, "bench", "bgr"),
+        fit=fit,
+        size_check=lambda: measure._size_check(model, [prep]),
+        count=lambda: measure.classify_tube_frame(bgr, tube, model, fitted.coef, grid=grid,
+                                                  order="bgr", pitch=pitch))
+    return {name: best_time(call, repeats)[0] for name, call in stages.items()}
+
+
 def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
         jpeg_quality: int = 90) -> dict:
     """Paint, write, time; returns the figures as a dict (seconds, dimensionless errors)."""
@@ -84,6 +118,10 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
             array_s = best_time(lambda: measure_image(rgb, grid=grid), repeats)[0]
         except (ValueError, RuntimeError):
             array_s = None
+        try:
+            stages = stage_seconds(decoded, grid, repeats)
+        except (ValueError, RuntimeError):
+            stages = None
         rows = []
         for scale in SCALES:
             try:
@@ -110,6 +148,7 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                 truth=dict(intensity_of_segregation=truth.intensity_of_segregation,
                            fraction_a=truth.fraction_a, cells_used=truth.cells_used),
                 paint_seconds=paint_s, imread_seconds=imread_s, array_seconds=array_s,
+                stage_seconds=stages,
                 measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
                 paired_ratio_median=float(np.median(pairs)), paired_ratio_min=min(pairs),
                 target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows,
@@ -141,6 +180,10 @@ def format_report(figures: dict) -> str:
         (f"measure_image(rgb)  {figures['array_seconds'] * 1e3:8.1f} ms   (analysis alone, "
          "on the decoded array)") if figures["array_seconds"] is not None
         else "measure_image(rgb) failed",
+        ("stages alone         " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in
+                                              figures["stage_seconds"].items())
+         + " ms (the count runs during the size check)") if figures["stage_seconds"]
+        else "stages failed",
         "",
         f"{'scale':>6} {'time ms':>9} {'x imread':>9} {'I_s':>8} {'|dI_s|':>8} "
         f"{'|dfrac_a|':>10} {'cells':>6}",
