@@ -411,9 +411,9 @@ def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False
     (another thread is busy)."""
     for widen in (1, SIZE_WIDEN):
         wins = _classified_windows(model, prep, widen, serial)
-        # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
-        # the free threads, in window order
-        tasks = [task for win in wins for task in _window_tasks(win)]
+        # the windows' smoothing and face statistics per colour (OpenCV and NumPy release
+        # the GIL) on the free threads, in window order
+        tasks = [task for found in shared_map(_window_tasks, wins) for task in found]
         areas = shared_map(lambda task: _lit_face_area(*task), tasks)
         faces = {1: [], 2: []}
         for k, (area, count, pixels) in zip((1, 2) * len(wins), areas):
