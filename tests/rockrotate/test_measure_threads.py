@@ -1,16 +1,22 @@
 """The two-thread paths of measure_image give the one-thread results to the bit.
 
+``threads.shared_map`` must return the tasks' results in order, raise a task's error, and not
+wait for a worker that is busy with something else (the count running ahead).
+
 ``kernels.classify_tube_serial`` (the count on a worker thread) must equal the parallel
 ``classify_tube``; the count that ``measure_image`` starts during the bead-size check, at the
 cells' pitch, must be kept only when the check's pitch is that pitch, and either way the
 counts must be those of counting at the check's pitch directly.
 """
+import threading
+
 import numpy as np
 import pytest
 
 import rockrotate.measure as measure
 from rockrotate.measure import _prepare, classify_tube_frame, measure_image
 from rockrotate.segment import fit_samples
+from rockrotate.threads import POOL, shared_map
 from rockrotate.tube import TubeGeometry
 
 
@@ -64,3 +70,25 @@ def test_count_ahead_is_kept_only_at_the_checked_pitch(paint, monkeypatch, grid,
     np.testing.assert_array_equal(auto.count_b, fixed.count_b)
     assert auto.intensity_of_segregation == fixed.intensity_of_segregation
     assert auto.model == fixed.model
+
+
+def test_shared_map_keeps_order_and_does_not_wait_for_a_busy_worker():
+    release = threading.Event()
+    busy = POOL.submit(release.wait, 30)   # one worker taken, as by the count ahead
+    try:
+        assert shared_map(lambda x: x * x, range(20)) == [x * x for x in range(20)]
+        assert shared_map(lambda x: x, []) == [] and shared_map(lambda x: -x, [4]) == [-4]
+        assert not busy.done()
+    finally:
+        release.set()
+        busy.result()
+
+
+def test_shared_map_raises_a_task_error():
+    def task(x):
+        if x == 3:
+            raise ValueError("task 3 failed")
+        return x
+
+    with pytest.raises(ValueError, match="task 3 failed"):
+        shared_map(task, range(8))
