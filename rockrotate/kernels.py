@@ -401,6 +401,17 @@ def _run_ends(col_cell):
     return ends
 
 
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _row_field(poly, q, fix_w):
+    """The illumination field along the tube row at ``q`` as a cubic in ``p`` (coefficients
+    in fixed-point w bins; the constant + 0.5, to round)."""
+    c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
+    c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
+    c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
+    c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
+    return c0, c1, c2, c3
+
+
 @njit(**JIT)
 def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
                     labels, write_labels, brightness, context, pitch, ends, blk, n_blocks):
@@ -430,12 +441,7 @@ def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, 
         counted = i % pitch == off
         # a row off the counting lattice is walked only for its labels
         n_walk = n_cols if counted or some_labels else 0
-        q = (i + 0.5) / n_rows - 0.5
-        # the field along this row in fixed-point w bins, + 0.5 to round
-        c0 = (poly[0, 0] + q * (poly[0, 1] + q * (poly[0, 2] + q * poly[0, 3]))) * fix_w + 0.5
-        c1 = (poly[1, 0] + q * (poly[1, 1] + q * (poly[1, 2] + q * poly[1, 3]))) * fix_w
-        c2 = (poly[2, 0] + q * (poly[2, 1] + q * (poly[2, 2] + q * poly[2, 3]))) * fix_w
-        c3 = (poly[3, 0] + q * (poly[3, 1] + q * (poly[3, 2] + q * poly[3, 3]))) * fix_w
+        c0, c1, c2, c3 = _row_field(poly, (i + 0.5) / n_rows - 0.5, fix_w)
         # (counting alone reads the shift of the lattice's columns only)
         for u in range((n_walk - j_first + j_step - 1) // j_step):
             j = j_first + u * j_step
@@ -486,6 +492,115 @@ def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, 
             counts[cell, 1] += n_ab[1]
             j += k
     return miss
+
+
+@njit(**JIT)
+def lattice_sums(img, packed, frame, n_rows, n_cols, pitch, sums):
+    """The packed sums of the counting lattice's pixels, ahead of the colour model.
+
+    ``sums[a, b]`` (int64, shape ``(ceil((n_rows - pitch // 2) / pitch), ceil((n_cols -
+    pitch // 2) / pitch))``) is the sum of the three ``packed`` channel entries of tube pixel
+    ``(pitch // 2 + a pitch, pitch // 2 + b pitch)`` (the pixel :func:`classify_tube` reads
+    for it), or -1 when that pixel falls outside the image. ``packed`` depends on the LUT
+    axes only, so this needs the tube, not the model; :func:`count_lattice` finishes the
+    count. ``frame`` and ``packed`` as in :func:`classify_tube`. Returns 0.
+    """
+    off = pitch // 2
+    h = img.shape[0]
+    w = img.shape[1]
+    ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
+    p0 = packed[0]
+    p1 = packed[1]
+    p2 = packed[2]
+    for a in range(sums.shape[0]):
+        i = off + a * pitch
+        bx = ox + (i + 0.5) * cx + 0.5 * ax
+        by = oy + (i + 0.5) * cy + 0.5 * ay
+        out = sums[a]
+        for b in range(sums.shape[1]):
+            j = off + b * pitch
+            yf = by + j * ay
+            xf = bx + j * ax
+            if yf >= 0.0 and xf >= 0.0 and int(yf) < h and int(xf) < w:
+                row = int(yf)
+                col = int(xf)
+                out[b] = (p0[img[row, col, 0]] + p1[img[row, col, 1]]
+                          + p2[img[row, col, 2]])
+            else:
+                out[b] = -1
+    return 0
+
+
+@njit(**JIT)
+def count_lattice(img, sums, packed, frame, poly, lut, offsets, row_cell, col_cell,
+                  row_counts, d, pitch):
+    """:func:`classify_tube`'s counts (no labels, no context rule) from
+    :func:`lattice_sums`: the field, the table and the clipped-pixel rule (probes ``d`` px
+    long, on the image) per lattice point; the same counts. Arguments as in
+    :func:`classify_tube`; returns the lattice points outside the image, or -1 (nothing
+    done) when ``lut`` or ``sums`` does not fit."""
+    n_rows = row_cell.shape[0]
+    n_cols = col_cell.shape[0]
+    off = pitch // 2
+    if (lut.shape[0] != N_U * N_U * N_W or pitch < 1
+            or sums.shape[0] != (n_rows - off + pitch - 1) // pitch
+            or sums.shape[1] != (n_cols - off + pitch - 1) // pitch):
+        return -1
+    ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
+    fix_w = frame[6] * (1 << FIX_BITS)
+    inv_cols = 1.0 / n_cols
+    o1, o2, o3 = offsets[0], offsets[1], offsets[2]
+    n_b = sums.shape[1]
+    if n_b == 0:
+        return 0
+    shift = np.empty(n_b, dtype=np.int64)
+    # the lattice columns of each cell column: [first[c], first[c + 1])
+    n_cell_cols = row_counts.shape[1]
+    first = np.full(n_cell_cols + 1, n_b, dtype=np.int64)
+    for b in range(n_b - 1, -1, -1):
+        first[col_cell[off + b * pitch]] = b
+    for c in range(n_cell_cols - 1, -1, -1):
+        first[c] = min(first[c], first[c + 1])
+    outside = 0
+    for a in range(sums.shape[0]):
+        i = off + a * pitch
+        c0, c1, c2, c3 = _row_field(poly, (i + 0.5) / n_rows - 0.5, fix_w)
+        for b in range(n_b):
+            p = (off + b * pitch + 0.5) * inv_cols - 0.5
+            shift[b] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
+        row_sums = sums[a]
+        counts = row_counts[i]
+        for c in range(n_cell_cols):
+            n_a = 0
+            n_bb = 0
+            n_odd = 0
+            # plain table reads (branch-free: an outside point's -1 or a clipped sum reads
+            # some entry, then counts as 0) ...
+            for b in range(first[c], first[c + 1]):
+                acc = row_sums[b]
+                label = lut[_lut_index(acc, o1, o2, o3, shift[b])]
+                odd = acc < 0 or acc >= SAT_FLAG
+                label = label if not odd else 0
+                n_a += label & 1
+                n_bb += label >> 1
+                n_odd += odd
+            # ... then the outside and clipped points of the cell, if any
+            if n_odd > 0:
+                bx = ox + (i + 0.5) * cx + 0.5 * ax
+                by = oy + (i + 0.5) * cy + 0.5 * ay
+                for b in range(first[c], first[c + 1]):
+                    acc = row_sums[b]
+                    if acc < 0:
+                        outside += 1
+                    elif acc >= SAT_FLAG:
+                        j = off + b * pitch
+                        label = _clipped_label(img, int(by + j * ay), int(bx + j * ax), packed,
+                                               lut, o1, o2, o3, shift[b], d)
+                        n_a += label & 1
+                        n_bb += label >> 1
+            counts[c, 0] += n_a
+            counts[c, 1] += n_bb
+    return outside
 
 
 @njit(**JIT)

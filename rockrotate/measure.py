@@ -21,7 +21,7 @@ from .grid import cell_index
 from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of_segregation,
                      lacey_index, useful_cells)
 from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
-from .segment import lookup_table, poly_matrix
+from .segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO, lookup_table, poly_matrix
 from .threads import POOL, shared_map
 from .tube import TubeGeometry, find_tube, tube_from_roi
 
@@ -36,6 +36,9 @@ SIZE_WIDEN = 4           # this many times wider if no colour shows 5 whole face
 PITCH_PER_RADIUS = 2.0   # the counting lattice's pitch is at most the small beads' radius / 2
 MIN_CELL_POINTS = 12_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
+# the axes of every colour table (segment.lookup_table): (u_lo, u bins per unit, w_lo, w bins
+# per unit); they fix the packed per-value tables, so a count can start before the model
+LUT_AXES = (U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO))
 
 
 @dataclass(frozen=True)
@@ -216,7 +219,8 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                         grid=(1, 1), labels: bool = False, brightness: bool = False,
-                        order: str = "rgb", pitch: int = 1, serial: bool = False):
+                        order: str = "rgb", pitch: int = 1, serial: bool = False,
+                        sums=None):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -239,13 +243,17 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     serial : bool
         Classify on the calling thread alone (``kernels.classify_tube_serial``, the same
         result): for a worker thread while another runs a parallel kernel.
+    sums : ndarray, optional
+        The lattice's packed sums (:func:`lattice_sums`, same tube and ``pitch``): the count
+        finished from them (``kernels.count_lattice``, serial, the same counts); not with
+        ``labels`` nor a dark colour's context rule.
 
     Returns
     -------
     count_a, count_b : ndarray of shape (rows, cols), int64
     label_image : ndarray of shape tube.shape, uint8, or None
     """
-    from .kernels import classify_tube, classify_tube_serial
+    from .kernels import classify_tube, classify_tube_serial, count_lattice
 
     rows, cols = grid
     row_cell, col_cell = cell_index(tube.shape, grid)
@@ -266,9 +274,18 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         context = np.array([int(model.dark_floor[0]),
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
-    kernel = classify_tube_serial if serial else classify_tube
-    status = kernel(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets, row_cell,
-                    col_cell, row_counts, out, bool(labels), bright, context, int(pitch))
+    if sums is not None:
+        if labels or context[0] != 0 or tuple(axes) != LUT_AXES:
+            raise RockrotateError("lattice sums count without labels, context rule or other "
+                                  "table axes only")
+        status = count_lattice(rgb, sums, packed, frame, poly_matrix(coef), _flat_lut(lut),
+                               offsets, row_cell, col_cell, row_counts, int(context[2]),
+                               int(pitch))
+    else:
+        kernel = classify_tube_serial if serial else classify_tube
+        status = kernel(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
+                        row_cell, col_cell, row_counts, out, bool(labels), bright, context,
+                        int(pitch))
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
                               f"classification kernel")
@@ -277,6 +294,21 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     if brightness:
         return counts[..., 0], counts[..., 1], out, bright
     return counts[..., 0], counts[..., 1], (out if labels else None)
+
+
+def lattice_sums(rgb, tube: TubeGeometry, pitch: int, order: str = "rgb") -> NDArray:
+    """The counting lattice's packed channel sums (``kernels.lattice_sums``): the part of the
+    count that needs no colour model, for :func:`classify_tube_frame` ``sums``."""
+    from .kernels import lattice_sums as kernel
+
+    packed = _packed_tables(8 if rgb.dtype == np.uint8 else 16, LUT_AXES, order)[0]
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], LUT_AXES[3], LUT_AXES[2]])
+    off = pitch // 2
+    sums = np.empty(((tube.height_px - off + pitch - 1) // pitch,
+                     (tube.length_px - off + pitch - 1) // pitch), dtype=np.int64)
+    kernel(rgb, packed, frame, tube.height_px, tube.length_px, int(pitch), sums)
+    return sums
 
 
 def _flat_lut(lut: NDArray[np.uint8]) -> NDArray[np.int32]:
@@ -589,6 +621,17 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         rows, cols = _resolve_grid(grid, cell_px, prep.tube)
     except RockrotateError as error:
         raise RockrotateError(f"{prep.name}: {error}") from None
+    cell_area = prep.tube.height_px * prep.tube.length_px / (rows * cols)
+    # without a context rule the count needs the bead-size check's answer only for its
+    # pitch, which is at most the cells' (count_pitch): it is counted at that pitch on a
+    # worker thread, kept when the check agrees; the part that needs no colour model (the
+    # lattice's pixels) already during the fit
+    ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_area)
+    may_count_ahead = (calibration is None and colors is None and count_pitch_px is None
+                       and not return_labels)
+    sums = None
+    if may_count_ahead and ahead_pitch > 1:
+        sums = POOL.submit(lattice_sums, prep.rgb, prep.tube, ahead_pitch, prep.order)
     if calibration is not None:
         model = calibration if isinstance(calibration, ColourModel) else ColourModel.load(
             calibration)
@@ -597,27 +640,23 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         model = fit_samples([prep.sample], colors=colors, seed=seed)
         coef = prep.sample.coef
     checked, swap, radius = model, False, float("nan")
-    cell_px = prep.tube.height_px * prep.tube.length_px / (rows * cols)
     ahead = None
     if calibration is None and colors is None:
-        if count_pitch_px is None and model.dark_floor is None and not return_labels:
-            # without a context rule the count needs the size check's answer only for its
-            # pitch, which is at most the cells' (count_pitch): count at that pitch on a
-            # worker thread meanwhile, kept when the check agrees
-            ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_px)
+        if may_count_ahead and model.dark_floor is None:
             # the table first, here: its build is a parallel kernel, which must not run on
             # two threads at once (Numba's default threading layer)
             lookup_table(model)
             ahead = ahead_pitch, POOL.submit(classify_tube_frame, prep.rgb, prep.tube, model,
                                              coef, grid=(rows, cols), order=prep.order,
-                                             pitch=ahead_pitch, serial=True)
+                                             pitch=ahead_pitch, serial=True,
+                                             sums=None if sums is None else sums.result())
         # which colour is the small beads' and how large they are, from a few tube windows
         checked, swap, radius = _size_check(model, [prep], serial=ahead is not None)
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
     if count_pitch_px is None:
-        pitch = count_pitch(radius, cell_px)
+        pitch = count_pitch(radius, cell_area)
     else:
         pitch = _checked_pitch(count_pitch_px)
     # without a context rule no label depends on another, and the exchanged model's table is

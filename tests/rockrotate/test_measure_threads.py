@@ -4,9 +4,11 @@
 wait for a worker that is busy with something else (the count running ahead).
 
 ``kernels.classify_tube_serial`` (the count on a worker thread) must equal the parallel
-``classify_tube``; the count that ``measure_image`` starts during the bead-size check, at the
-cells' pitch, must be kept only when the check's pitch is that pitch, and either way the
-counts must be those of counting at the check's pitch directly.
+``classify_tube``, and so must the count finished from the lattice's packed sums
+(``kernels.lattice_sums`` during the fit, ``kernels.count_lattice`` after it), clipped pixels
+and pixels outside the image included; the count that ``measure_image`` starts during the
+bead-size check, at the cells' pitch, must be kept only when the check's pitch is that pitch,
+and either way the counts must be those of counting at the check's pitch directly.
 """
 import threading
 
@@ -14,8 +16,9 @@ import numpy as np
 import pytest
 
 import rockrotate.measure as measure
-from rockrotate.measure import _prepare, classify_tube_frame, measure_image
-from rockrotate.segment import fit_samples
+from rockrotate.measure import LUT_AXES, _prepare, classify_tube_frame, lattice_sums, measure_image
+from rockrotate.painter import HARD_CASES
+from rockrotate.segment import fit_samples, lookup_table
 from rockrotate.threads import POOL, shared_map
 from rockrotate.tube import TubeGeometry
 
@@ -45,6 +48,38 @@ def test_serial_kernel_equals_the_parallel_one(tilted, pitch, angle_deg):
                 assert b is None
             else:
                 np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("case", ["clean", "specular_strong"])
+@pytest.mark.parametrize("pitch", [2, 3, 4])
+def test_count_from_the_lattice_sums_equals_the_kernel(paint, case, pitch):
+    # a tilted tube, the same tube level, and one reaching past the image's corner
+    kwargs = {} if case == "clean" else HARD_CASES[case]
+    painted = paint(seed=6, pattern="partial", length_px=600, height_px=160, tilt_deg=8.0,
+                    **kwargs)
+    prep = _prepare(painted.image, roi=None, scale=1.0)
+    model = fit_samples([prep.sample], seed=0)
+    assert tuple(lookup_table(model)[1]) == LUT_AXES
+    (x0, y0), (x2, y2) = prep.tube.corners_xy[0], prep.tube.corners_xy[2]
+    tubes = [prep.tube,
+             TubeGeometry(origin_xy=(x0 + 20.5, y0 + 40.25), angle_deg=0.0, length_px=500,
+                          height_px=60),
+             TubeGeometry(origin_xy=(x2 - 200.0, y2 - 80.0), angle_deg=-5.0, length_px=400,
+                          height_px=150)]
+    clipped = 0
+    for tube in tubes:
+        for grid in ((3, 7), (1, 1)):
+            want = classify_tube_frame(prep.rgb, tube, model, prep.sample.coef, grid=grid,
+                                       pitch=pitch)
+            sums = lattice_sums(prep.rgb, tube, pitch)
+            clipped += int(np.sum(sums >= 1 << 60))
+            got = classify_tube_frame(prep.rgb, tube, model, prep.sample.coef, grid=grid,
+                                      pitch=pitch, sums=sums)
+            assert want[0].sum() > 0 and want[1].sum() > 0
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+        assert np.any(sums < 0) == (tube is tubes[2])   # only the last reaches outside
+    assert (clipped > 0) == (case == "specular_strong")
 
 
 @pytest.mark.parametrize("grid, ahead_pitch", [((1, 4), 3), ((1, 2), 4)])
