@@ -276,8 +276,8 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
     if sums is not None:
         if labels or context[0] != 0 or tuple(axes) != LUT_AXES:
-            raise RockrotateError("lattice sums count without labels, context rule or other "
-                                  "table axes only")
+            raise RockrotateError("classify_tube_frame: sums count without labels, without "
+                                  f"a context rule and on the axes {LUT_AXES} only")
         status = count_lattice(rgb, sums, packed, frame, poly_matrix(coef), _flat_lut(lut),
                                offsets, row_cell, col_cell, row_counts, int(context[2]),
                                int(pitch))
