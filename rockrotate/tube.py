@@ -28,7 +28,6 @@ from numpy.typing import NDArray
 
 from .errors import RockrotateError
 from .kernels import profile_crossing, segment_std
-from .threads import POOL
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -398,18 +397,11 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         "left": (corners[0], across, -along, big_h, 3),
         "right": (corners[1], across, along, big_h, 3),
     }
-
-    def side_hits(side):
-        start, direction, normal, length, n_seg = side
-        var, t, centres = _side_profiles(rgb, start, direction, normal, length, search_px, n_seg)
-        hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
-        return [(c, e) for c, e in hits if e is not None]
-
-    # the four sides on the process's two threads (remap and the kernels release the GIL)
-    found = dict(zip(sides, POOL.map(side_hits, sides.values())))
     offsets, slopes = {}, []
     for key, (start, direction, normal, length, n_seg) in sides.items():
-        hits = found[key]
+        var, t, centres = _side_profiles(rgb, start, direction, normal, length, search_px, n_seg)
+        hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
+        hits = [(c, e) for c, e in hits if e is not None]
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue
