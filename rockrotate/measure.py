@@ -21,8 +21,8 @@ from .grid import cell_index
 from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of_segregation,
                      lacey_index, useful_cells)
 from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
-from .segment import lookup_table, poly_matrix
-from .threads import POOL
+from .segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO, lookup_table, poly_matrix
+from .threads import POOL, shared_map
 from .tube import TubeGeometry, find_tube, tube_from_roi
 
 __all__ = ["measure_image", "ImageMeasurement", "classify_tube_frame"]
@@ -36,6 +36,9 @@ SIZE_WIDEN = 4           # this many times wider if no colour shows 5 whole face
 PITCH_PER_RADIUS = 2.0   # the counting lattice's pitch is at most the small beads' radius / 2
 MIN_CELL_POINTS = 12_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
+# the axes of every colour table (segment.lookup_table): (u_lo, u bins per unit, w_lo, w bins
+# per unit); they fix the packed per-value tables, so a count can start before the model
+LUT_AXES = (U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO))
 
 
 @dataclass(frozen=True)
@@ -203,19 +206,21 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
     if order == "bgr":
         pix = pix[:, ::-1]
     sat = np.iinfo(rgb.dtype).max
-    ok = ~np.any(pix >= sat, axis=1)
+    ok = (pix[:, 0] < sat) & (pix[:, 1] < sat) & (pix[:, 2] < sat)
     pix = pix[ok]
     if pix.shape[0] < 50:
         raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
                               f"({pix.shape[0]}) to fit a colour model")
-    pq = np.stack([rc[inside][ok, 1] / n_cols - 0.5, rc[inside][ok, 0] / n_rows - 0.5], axis=1)
-    return _Sample(feat=features(pix), design=_design(pq), coef=np.zeros(_design(pq).shape[1]))
+    rc = rc[inside][ok]
+    design = _design(np.stack([rc[:, 1] / n_cols - 0.5, rc[:, 0] / n_rows - 0.5], axis=1))
+    return _Sample(feat=features(pix), design=design, coef=np.zeros(design.shape[1]))
 
 
 # --------------------------------------------------------------------------- classification
 def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
                         grid=(1, 1), labels: bool = False, brightness: bool = False,
-                        order: str = "rgb", pitch: int = 1):
+                        order: str = "rgb", pitch: int = 1, serial: bool = False,
+                        sums=None):
     """Classify every tube-frame pixel (one Numba pass) and count A and B per cell.
 
     Parameters
@@ -235,13 +240,20 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     pitch : int
         Counting lattice [px]: count every ``pitch``-th pixel of every ``pitch``-th tube row
         (``kernels.classify_tube``); the label image keeps every pixel.
+    serial : bool
+        Classify on the calling thread alone (``kernels.classify_tube_serial``, the same
+        result): for a worker thread while another runs a parallel kernel.
+    sums : ndarray, optional
+        The lattice's packed sums (:func:`lattice_sums`, same tube and ``pitch``): the count
+        finished from them (``kernels.count_lattice``, serial, the same counts); not with
+        ``labels`` nor a dark colour's context rule.
 
     Returns
     -------
     count_a, count_b : ndarray of shape (rows, cols), int64
     label_image : ndarray of shape tube.shape, uint8, or None
     """
-    from .kernels import classify_tube
+    from .kernels import classify_tube, classify_tube_serial, count_lattice
 
     rows, cols = grid
     row_cell, col_cell = cell_index(tube.shape, grid)
@@ -262,9 +274,18 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
         context = np.array([int(model.dark_floor[0]),
                             int(math.floor((float(model.dark_floor[2]) - axes[2]) * fix_w + 0.5)),
                             int(model.context_px or CONTEXT_PX)], dtype=np.int64)
-    status = classify_tube(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
-                           row_cell, col_cell, row_counts, out, bool(labels), bright, context,
-                           int(pitch))
+    if sums is not None:
+        if labels or context[0] != 0 or tuple(axes) != LUT_AXES:
+            raise RockrotateError("classify_tube_frame: sums count without labels, without "
+                                  f"a context rule and on the axes {LUT_AXES} only")
+        status = count_lattice(rgb, sums, packed, frame, poly_matrix(coef), _flat_lut(lut),
+                               offsets, row_cell, col_cell, row_counts, int(context[2]),
+                               int(pitch))
+    else:
+        kernel = classify_tube_serial if serial else classify_tube
+        status = kernel(rgb, packed, frame, poly_matrix(coef), _flat_lut(lut), offsets,
+                        row_cell, col_cell, row_counts, out, bool(labels), bright, context,
+                        int(pitch))
     if status < 0:
         raise RockrotateError(f"colour look-up table of shape {lut.shape} does not fit the "
                               f"classification kernel")
@@ -273,6 +294,21 @@ def classify_tube_frame(rgb, tube: TubeGeometry, model: ColourModel, coef, *,
     if brightness:
         return counts[..., 0], counts[..., 1], out, bright
     return counts[..., 0], counts[..., 1], (out if labels else None)
+
+
+def lattice_sums(rgb, tube: TubeGeometry, pitch: int, order: str = "rgb") -> NDArray:
+    """The counting lattice's packed channel sums (``kernels.lattice_sums``): the part of the
+    count that needs no colour model, for :func:`classify_tube_frame` ``sums``."""
+    from .kernels import lattice_sums as kernel
+
+    packed = _packed_tables(8 if rgb.dtype == np.uint8 else 16, LUT_AXES, order)[0]
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1], LUT_AXES[3], LUT_AXES[2]])
+    off = pitch // 2
+    sums = np.empty(((tube.height_px - off + pitch - 1) // pitch,
+                     (tube.length_px - off + pitch - 1) // pitch), dtype=np.int64)
+    kernel(rgb, packed, frame, tube.height_px, tube.length_px, int(pitch), sums)
+    return sums
 
 
 def _flat_lut(lut: NDArray[np.uint8]) -> NDArray[np.int32]:
@@ -382,8 +418,10 @@ def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
     return [(int(start), width) for start in np.unique(starts)]
 
 
-def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> list:
-    """The size-check windows' (labels, brightness), each classified on its own."""
+def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1,
+                        serial: bool = False) -> list:
+    """The size-check windows' (labels, brightness), each classified on its own (``serial``:
+    on the calling thread alone)."""
     tube = prep.tube
     windows = []
     for start, width in _size_windows(tube, widen):
@@ -391,22 +429,24 @@ def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> 
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
         _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                           brightness=True, order=prep.order)
+                                           brightness=True, order=prep.order, serial=serial)
         windows.append((lab, w))
     return windows
 
 
-def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
+def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False
+                  ) -> dict[int, list]:
     """Per colour (1, 2): the (typical lit-face area [px], whole faces seen, colour pixels)
     of each size-check window of one image that shows at least 5; the windows are widened
     ``SIZE_WIDEN`` times (once) when no colour shows 5 whole faces in any window (beads as
-    large as the window is wide)."""
+    large as the window is wide). ``serial``: the windows classified on this thread alone
+    (another thread is busy)."""
     for widen in (1, SIZE_WIDEN):
-        wins = _classified_windows(model, prep, widen)
-        # the windows' face statistics per colour (OpenCV and NumPy release the GIL) on
-        # two threads, in window order
-        tasks = [task for win in wins for task in _window_tasks(win)]
-        areas = POOL.map(lambda task: _lit_face_area(*task), tasks)
+        wins = _classified_windows(model, prep, widen, serial)
+        # the windows' smoothing and face statistics per colour (OpenCV and NumPy release
+        # the GIL) on the free threads, in window order
+        tasks = [task for found in shared_map(_window_tasks, wins) for task in found]
+        areas = shared_map(lambda task: _lit_face_area(*task), tasks)
         faces = {1: [], 2: []}
         for k, (area, count, pixels) in zip((1, 2) * len(wins), areas):
             if count >= 5:
@@ -422,13 +462,14 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
     return _size_check(model, prepared)[0]
 
 
-def _size_check(model: ColourModel, prepared: list[_Prepared]
+def _size_check(model: ColourModel, prepared: list[_Prepared], *, serial: bool = False
                 ) -> tuple[ColourModel, bool, float]:
     """:func:`_size_ab`, whether it exchanged A and B, and the smaller beads' radius [px]
-    (NaN when neither colour showed enough beads)."""
+    (NaN when neither colour showed enough beads); ``serial``: its windows classified on the
+    calling thread alone (a worker is busy)."""
     faces = {1: [], 2: []}
     for prep in prepared:
-        for k, found in _window_faces(model, prep).items():
+        for k, found in _window_faces(model, prep, serial).items():
             faces[k].extend(found)
     typical, cross_section = {}, {}
     for k in (1, 2):
@@ -580,6 +621,17 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         rows, cols = _resolve_grid(grid, cell_px, prep.tube)
     except RockrotateError as error:
         raise RockrotateError(f"{prep.name}: {error}") from None
+    cell_area = prep.tube.height_px * prep.tube.length_px / (rows * cols)
+    # without a context rule the count needs the bead-size check's answer only for its
+    # pitch, which is at most the cells' (count_pitch): it is counted at that pitch on a
+    # worker thread, kept when the check agrees; the part that needs no colour model (the
+    # lattice's pixels) already during the fit
+    ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_area)
+    may_count_ahead = (calibration is None and colors is None and count_pitch_px is None
+                       and not return_labels)
+    sums = None
+    if may_count_ahead and ahead_pitch > 1:
+        sums = POOL.submit(lattice_sums, prep.rgb, prep.tube, ahead_pitch, prep.order)
     if calibration is not None:
         model = calibration if isinstance(calibration, ColourModel) else ColourModel.load(
             calibration)
@@ -588,21 +640,33 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
         model = fit_samples([prep.sample], colors=colors, seed=seed)
         coef = prep.sample.coef
     checked, swap, radius = model, False, float("nan")
+    ahead = None
     if calibration is None and colors is None:
+        if may_count_ahead and model.dark_floor is None:
+            # the table first, here: its build is a parallel kernel, which must not run on
+            # two threads at once (Numba's default threading layer)
+            lookup_table(model)
+            ahead = ahead_pitch, POOL.submit(classify_tube_frame, prep.rgb, prep.tube, model,
+                                             coef, grid=(rows, cols), order=prep.order,
+                                             pitch=ahead_pitch, serial=True,
+                                             sums=None if sums is None else sums.result())
         # which colour is the small beads' and how large they are, from a few tube windows
-        checked, swap, radius = _size_check(model, [prep])
+        checked, swap, radius = _size_check(model, [prep], serial=ahead is not None)
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
     if count_pitch_px is None:
-        pitch = count_pitch(radius, prep.tube.height_px * prep.tube.length_px / (rows * cols))
+        pitch = count_pitch(radius, cell_area)
     else:
         pitch = _checked_pitch(count_pitch_px)
     # without a context rule no label depends on another, and the exchanged model's table is
     # this table with labels 1 and 2 exchanged: count with it and exchange the counts
-    count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
-                                                   grid=(rows, cols), labels=return_labels,
-                                                   order=prep.order, pitch=pitch)
+    if ahead is not None and ahead[0] == pitch:
+        count_a, count_b, labels = ahead[1].result()
+    else:
+        count_a, count_b, labels = classify_tube_frame(prep.rgb, prep.tube, model, coef,
+                                                       grid=(rows, cols), labels=return_labels,
+                                                       order=prep.order, pitch=pitch)
     if swap:
         count_a, count_b = count_b, count_a
         labels = None if labels is None else _SWAP_LABELS[labels]
