@@ -18,7 +18,7 @@ Cases (3 mm / 5 mm beads, 18 mm flow height, seed 1):
 - ``mixed-5px-tilted``: the same run photographed at 5 px/mm, JPEG 85, noise 4, 15 % fall-off,
   the tube rocked in the image;
 - ``segregated``: 246 cm, 16 rocks, alpha = 40 (ten times the paper's fit, so that both trials
-  segregate), 3 px/mm, JPEG 92, noise 2.
+  segregate), 3 px/mm, JPEG 90, noise 2.
 
 Writes ``OUT/<case>/`` (the folders), ``OUT/<case>-analysis/``, ``OUT/closed_loop.csv`` (one
 row per photograph) and ``OUT/closed_loop.png`` (measured against true I_s, and the error).
