@@ -779,6 +779,48 @@ def lit_face(lab, k, w, face):
 
 
 @njit(**JIT)
+def segment_levels(vals, n_seg, quantile, full_scale, mean, dark):
+    """Mean grey and a dark grey level (the ``quantile`` point, to 1/256 of ``full_scale``)
+    over positions, per segment; grey is the mean of the channels.
+
+    Parameters
+    ----------
+    vals : (n_t, n_pos, C) uint8, uint16 or float32
+        Samples along lines (rows) at positions (columns); ``n_pos`` a multiple of ``n_seg``.
+    n_seg : int
+    quantile : float
+        In [0, 1].
+    full_scale : float
+        The samples' white (255, 65535 or 1).
+    mean, dark : (n_t, n_seg) float64
+        Outputs [the samples' units].
+    """
+    n_t, n_pos, n_ch = vals.shape
+    m = n_pos // n_seg
+    counts = np.empty(256, np.int64)
+    to_bin = 256.0 / full_scale
+    rank = quantile * (m - 1)
+    for a in range(n_t):
+        for g in range(n_seg):
+            total = 0.0
+            counts[:] = 0
+            for k in range(g * m, (g + 1) * m):
+                v = 0.0
+                for c in range(n_ch):
+                    v += float(vals[a, k, c])
+                v /= n_ch
+                total += v
+                counts[min(255, max(0, int(v * to_bin)))] += 1
+            mean[a, g] = total / m
+            seen = 0
+            for level in range(256):
+                seen += counts[level]
+                if seen > rank:
+                    dark[a, g] = (level + 0.5) / to_bin
+                    break
+
+
+@njit(**JIT)
 def segment_std(vals, n_seg, out):
     """Standard deviation over positions, channels summed in quadrature, per segment.
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import profile_crossing, segment_std
+from .kernels import profile_crossing, segment_levels, segment_std
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -366,14 +366,15 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     # linear in the blend fraction of a pixel that straddles a uniform wall and the textured
     # interior, so halfway is the edge
     var = np.empty((t.size, n_seg))
-    segment_std(np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1)), n_seg, var)
+    vals = np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1))
+    segment_std(vals, n_seg, var)
     unit = 255.0 / 65535.0 if rgb.dtype == np.uint16 else 255.0 if rgb.dtype.kind == "f" else 1.0
     var *= unit
     if not levels:
         return var
-    grey = vals.reshape(t.size, n_seg, per_seg, -1).mean(axis=3) * unit
-    return _Lines(t=t, std=var, mean=grey.mean(axis=2),
-                  dark=np.quantile(grey, _DARK_QUANTILE, axis=2))
+    mean, dark = np.empty((t.size, n_seg)), np.empty((t.size, n_seg))
+    segment_levels(vals, n_seg, _DARK_QUANTILE, 255.0 / unit, mean, dark)
+    return _Lines(t=t, std=var, mean=mean * unit, dark=dark * unit)
 
 
 def _crossing(profile, t, search_px):
@@ -426,7 +427,7 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
-def _wall_edge(lines: _Lines, j: int, edge: float, search_px: float):
+def _wall_edge(lines: _Lines, j: int, edge: float, floor: float):
     """Offset of the tube wall beyond a bed that stops short of it, or None.
 
     Where the bed does not fill the tube (its empty top, or an end), the texture ends at the
@@ -445,7 +446,6 @@ def _wall_edge(lines: _Lines, j: int, edge: float, search_px: float):
     beyond = np.flatnonzero(t > edge + 0.5)
     if not inside.any() or beyond.size < 2 or beyond[0] == 0:
         return None
-    floor = float(np.median(std[t >= search_px / 2]))
     faint = max(floor + max(3.0, 0.5 * floor), _BAND_TEXTURE * float(std[inside].max()))
     gaps = float(lines.dark[inside, j].min())
     for k in beyond:
@@ -482,7 +482,8 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
                                                 search_px, n_seg)
         hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
         # a bed short of the wall or the end cap: the wall's edge beyond it
-        hits = [(c, e if (w := _wall_edge(lines, j, e, search_px)) is None else w)
+        floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
+        hits = [(c, e if (w := _wall_edge(lines, j, e, floors[j])) is None else w)
                 for j, (c, e) in enumerate(hits) if e is not None]
         if not hits:
             offsets[key] = (0.0, length / 2.0)

@@ -95,3 +95,21 @@ def test_compiled_edge_crossing_is_the_numpy_one():
             assert got == want
             checked += want is not None
     assert checked > 300
+
+
+def test_segment_levels_mean_and_dark_level():
+    # the wall-edge rule's line levels: mean grey exactly, the 10 % point of the greys between
+    # the order statistics around it, to within one bin (1/256 of full scale), for uint8 and
+    # uint16 samples
+    from rockrotate.kernels import segment_levels
+
+    rng = np.random.default_rng(5)
+    for dtype, full in ((np.uint8, 255.0), (np.uint16, 65535.0)):
+        vals = rng.integers(0, int(full) + 1, (7, 96, 3)).astype(dtype)
+        mean, dark = np.empty((7, 4)), np.empty((7, 4))
+        segment_levels(vals, 4, 0.1, full, mean, dark)
+        grey = vals.astype(float).mean(axis=2).reshape(7, 4, 24)
+        np.testing.assert_allclose(mean, grey.mean(axis=2), rtol=1e-12)
+        low = np.quantile(grey, 0.1, axis=2, method="lower")
+        high = np.quantile(grey, 0.1, axis=2, method="higher")
+        assert np.all(dark >= low - full / 256) and np.all(dark <= high + full / 256)
