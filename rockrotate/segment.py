@@ -20,8 +20,9 @@ cluster is unlit when its brightest component lies a shadow's gap below that of 
 other), the brightest (bead faces are lit; voids and the layer behind are dark and can
 outweigh a bead colour) and the brightest of those nearly as heavy as it and unlike it
 (another hue, or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the
-bead colours; when that second one is only the first's shadow (same hue, a shadow's gap
-darker, far lighter) the beads have one colour. Other components join a core when they are
+bead colours (tight in chromaticity, allowing for the sensor noise that spreads a dark
+colour's log chromaticity more than a light one's); when that second one is only the first's
+shadow (same hue, a shadow's gap darker, far lighter) the beads have one colour. Other components join a core when they are
 its own shading or highlight; the rest are "neither" (the shadowed layer of beads behind,
 voids).
 
@@ -719,6 +720,32 @@ def _chroma_distance(m1, c1, m2, c2) -> float:
     return math.sqrt(max(c * d0 * d0 - 2.0 * b * d0 * d1 + a * d1 * d1, 0.0) / (a * c - b * b))
 
 
+_NOISE_SIGMAS = np.geomspace(1e-3, 0.3, 64)   # sensor noise levels of an sRGB value [-]
+
+
+def _noise_spread(w, sigma) -> NDArray[np.float64]:
+    """Standard deviation of ``l = log(linear(v) + EPS)`` when the sRGB value ``v`` in [0, 1]
+    at log brightness ``w`` carries Gaussian noise ``sigma`` (clipped to the value range):
+    the log chromaticity spread that sensor noise alone gives a colour there [-]."""
+    table = log_table(8)
+    v0 = np.interp(np.asarray(w, dtype=np.float64), table, np.linspace(0.0, 1.0, table.size))
+    nodes, wts = np.polynomial.hermite_e.hermegauss(24)
+    wts = wts / wts.sum()
+    v = np.clip(v0[..., None] + np.asarray(sigma, dtype=np.float64)[..., None] * nodes, 0, 1)
+    lv = np.log(_srgb_to_linear(v) + EPS)
+    mean = lv @ wts
+    return np.sqrt(np.maximum((lv - mean[..., None]) ** 2 @ wts, 0.0))
+
+
+def _noise_levels(means, spread) -> NDArray[np.float64]:
+    """Sensor noise (sRGB, [0, 1]) that would spread each component's chromaticity as much as
+    it is, at its brightness (the largest tried where even that stays below it) [-]."""
+    w = np.asarray(means)[:, 2]
+    grid = _noise_spread(w[:, None], _NOISE_SIGMAS[None, :])   # (K, S), rising in sigma
+    return np.array([np.interp(s, np.maximum.accumulate(g), _NOISE_SIGMAS)
+                     for g, s in zip(grid, spread)])
+
+
 def _quad_form_2(d, m) -> NDArray:
     """``d_n' m d_n`` for rows ``d`` (N, 2) and a symmetric (2, 2) ``m``."""
     return m[0, 0] * d[:, 0] ** 2 + 2.0 * m[0, 1] * d[:, 0] * d[:, 1] + m[1, 1] * d[:, 1] ** 2
@@ -770,10 +797,13 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     return out
 
 
-def _lit_core(cluster, means, weights) -> int:
+def _lit_core(cluster, means, weights, clean=None) -> int:
     """A colour cluster's core: its brightest component within ``RIVAL_SHARE`` of the
     heaviest's weight (bead faces are lit; a dimmer component as heavy holds the colour's
-    rims, or voids and the shadowed layer behind of its brightness)."""
+    rims, or voids and the shadowed layer behind of its brightness), of those marked
+    ``clean`` (tight without allowing for noise) where the cluster has any."""
+    if clean is not None and any(clean[j] for j in cluster):
+        cluster = [j for j in cluster if clean[j]]
     top = max(float(weights[j]) for j in cluster)
     return max((j for j in cluster if weights[j] >= RIVAL_SHARE * top), key=lambda j: means[j][2])
 
@@ -806,7 +836,15 @@ def _label_components(means, covs, weights, colors, x=None):
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
-    tight = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
+    # Sensor noise spreads a dark colour's log chromaticity several times more than a light
+    # one's (the log's slope, and clipping at black): a component is tight too when its
+    # spread is within TIGHT_FACTOR of what the least noise that explains any component's
+    # spread gives at its brightness. A cluster's core is one of its tight-by-spread
+    # components where it has any: the noise-tight rest are its darker, noisier shading.
+    clean = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
+    sigma = float(_noise_levels(means[~flat], spread[~flat]).min())
+    expected = _noise_spread(means[:, 2], np.full(means.shape[0], sigma))
+    tight = clean | (spread <= TIGHT_FACTOR * expected) & ~flat
     for fallback in (False, True):
         clusters = _colour_clusters(means, covs, np.flatnonzero(tight))
         if fallback:   # broad components as they are: chained, they would join every hue
@@ -827,11 +865,11 @@ def _label_components(means, covs, weights, colors, x=None):
         heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
-        k1 = _lit_core(order[0], means, weights)
+        k1 = _lit_core(order[0], means, weights, clean)
         mass_1 = float(weights[order[0]].sum())
         k2 = None
         candidates = []
-        heads = [_lit_core(cl, means, weights) for cl in order]
+        heads = [_lit_core(cl, means, weights, clean) for cl in order]
         # a colour of the first one's hue a shadow's gap brighter (white beside black) can
         # be split over clusters (its shading spans more than SHADE_RANGE): together they
         # weigh against being the first colour's highlight

@@ -19,7 +19,8 @@ where 1/r_a - 1/r_b = 0.083) allow delta = 0.7 px -> 0.03.
 Besides the issue's list, ``HARD_CASES`` holds wall glare and a "combined" photograph
 (several milder defects at once, Bayer demosaicing, sharpening, a small tilt), and
 ``VARIETY`` clean photographs unlike the default scene (backdrop, margins, sizes,
-concentration, aspect ratio, colours); both must meet the same gates.
+concentration, aspect ratio, colours), and ``NOISY_DARK`` two hard cases at once (black,
+white or cream beads in a noisy photograph); all must meet the same gates.
 
 The default run paints modest tubes (1600 x 400 clean, 1200 x 300 hard cases); the
 ``slow`` sweep repeats every gate over more seeds and every pattern. All the default
@@ -45,6 +46,11 @@ HARD_MAX = 0.02                              # issue: each hard case
 TILT_MAX = 0.02                              # issue: tilted vs level
 FRACTION_CLEAN, FRACTION_HARD = 0.015, 0.03  # ours, derived in the module docstring
 TILTS = sorted(name for name in HARD_CASES if name.startswith("tilt_"))
+# two hard cases at once that pass alone: bead colours that hue cannot tell apart (or a dark
+# one) in a noisy photograph, where noise spreads the dark colour's log chromaticity several
+# times more than the light one's; the same gates
+NOISY_DARK = {f"{colours}+noise_8": {**HARD_CASES[colours], **HARD_CASES["noise_8"]}
+              for colours in ("black_white", "white_black", "cream_black")}
 
 # Clean photographs that differ from the default scene in ways a lab's pictures do: the
 # clean gate (<= 0.01) holds for each.
@@ -118,6 +124,11 @@ def _hard_case(case, seed=5, pattern="partial"):
                                                  **HARD_CASES[case])
 
 
+def _noisy_dark(case, seed=5, pattern="partial"):
+    return f"{case} {pattern} seed={seed}", dict(seed=seed, pattern=pattern, **HARD_TUBE,
+                                                 **NOISY_DARK[case])
+
+
 def _variant(variant):
     return f"variant: {variant}", dict(seed=7, pattern="partial",
                                        **{**HARD_TUBE, **VARIETY[variant]})
@@ -154,6 +165,13 @@ def test_clean_images_use_every_cell_and_get_each_cell_right(clean_rows):
 @pytest.mark.parametrize("case", sorted(HARD_CASES))
 def test_each_hard_case_within_0_02(check, case):
     row = check(*_hard_case(case))
+    assert row.d_is <= HARD_MAX, _table([row])
+    assert row.d_fa <= FRACTION_HARD, _table([row])
+
+
+@pytest.mark.parametrize("case", sorted(NOISY_DARK))
+def test_dark_colours_in_a_noisy_photograph_within_0_02(check, case):
+    row = check(*_noisy_dark(case))
     assert row.d_is <= HARD_MAX, _table([row])
     assert row.d_fa <= FRACTION_HARD, _table([row])
 
@@ -240,6 +258,7 @@ def accuracy_table(seeds=CLEAN_SEEDS) -> str:
 
     rows, seconds, failed = [], [], []
     cases = (_clean_cases(seeds) + [_hard_case(case) for case in sorted(HARD_CASES)]
+             + [_noisy_dark(case) for case in sorted(NOISY_DARK)]
              + [("level partial seed=5", dict(seed=5, pattern="partial", **HARD_TUBE))]
              + [_variant(variant) for variant in sorted(VARIETY)])
     for name, kwargs in cases:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rockrotate.errors import RockrotateError
-from rockrotate.segment import (ColourModel, _minimum_error_threshold, calibrate, features,
-                                lookup_table, parse_colors)
+from rockrotate.segment import (ColourModel, _minimum_error_threshold, _noise_levels,
+                                _noise_spread, calibrate, features, lookup_table, parse_colors)
 
 TUBE = dict(length_px=800, height_px=200)
 
@@ -317,3 +317,18 @@ def test_a_heavy_unlit_cluster_is_not_the_first_bead_colour(rng):
     weights = weights / weights.sum()
     classes = _label_components(means, covs, weights, None, _draw(rng, means, covs, weights))[0]
     assert {classes[3], classes[5]} == {1, 2} and classes[2] == 0 and classes[0] == 0
+
+
+@pytest.mark.parametrize("value", [20, 46, 120, 235])
+def test_noise_spread_is_the_log_chromaticity_spread_of_sensor_noise(rng, value):
+    # Gaussian noise of 8 / 255 on a grey: the spread of u1 = (l_r - l_g) / sqrt 2 (one
+    # log channel's own spread) at that grey's brightness, clipping at 0 and 255 included
+    sigma = 8.0
+    pixels = np.clip(np.rint(value + sigma * rng.standard_normal((200_000, 3))), 0, 255)
+    feat = features(pixels.astype(np.uint8))
+    w = float(features(np.full((1, 3), value, dtype=np.uint8))[0, 2])
+    predicted = float(_noise_spread(np.array([w]), np.array([sigma / 255.0]))[0])
+    assert predicted == pytest.approx(feat[:, 0].std(), rel=0.05)
+    # and the noise level it reads back from that spread is the one put in
+    level = _noise_levels(np.array([[0.0, 0.0, w]]), np.array([feat[:, 0].std()]))[0]
+    assert level * 255.0 == pytest.approx(sigma, rel=0.1)
