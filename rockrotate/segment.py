@@ -384,12 +384,14 @@ def _lookup_table_cached(model):
         # blurred, from the dark colour (black and white)
         light_w = (float(np.average(arr["means"][light, 2], weights=arr["weights"][light]))
                    if light.any() and model.cores is None else None)
-        _flag_dim_dark(lut, axes, dark, float(model.dark_floor[2]), light_w)
+        _flag_dim_dark(lut, axes, dark, float(model.dark_floor[2]), light_w,
+                       float(model.dark_floor[1]))
     lut.setflags(write=False)
     return lut, axes
 
 
-def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) -> None:
+def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None,
+                   floor_w: float = -np.inf) -> None:
     """Flag the bins that a dark colour's beads decide by their surroundings (in place).
 
     The dark colour's bins dimmer than its lit faces (``core_w + LIT_ABOVE_CORE``) get
@@ -406,7 +408,9 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) 
     blurred rim reach a dark colour's lit shading too, but in gaps between light beads), and
     the light colour's bins between the dark core and ``light_w`` get ``kernels.GLINT_FLAG``:
     a highlight on a dark bead is as bright as a light bead's shaded rim, and is the dark
-    colour where that encloses it.
+    colour where that encloses it. Its bins below ``floor_w`` (its dark floor) are then
+    neither: there the voids lie, which one broad component can hold together with the
+    colour when compression or noise blurs the gap between them.
     """
     from .kernels import DISC_FLAG, FACE_FLAG, GLINT_FLAG, HIGHLIGHT_FLAG
 
@@ -425,6 +429,10 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) 
     block = lut[:, :, ~dim]
     block[block == label] |= FACE_FLAG
     lut[:, :, ~dim] = block
+    below = centres < floor_w
+    block = lut[:, :, below]
+    block[block == label | DISC_FLAG] = 0
+    lut[:, :, below] = block
     glint = bright & (centres < light_w)
     block = lut[:, :, glint]
     block[block == 3 - label] |= GLINT_FLAG

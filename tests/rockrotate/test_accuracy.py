@@ -20,7 +20,7 @@ Besides the issue's list, ``HARD_CASES`` holds wall glare and a "combined" photo
 (several milder defects at once, Bayer demosaicing, sharpening, a small tilt), and
 ``VARIETY`` clean photographs unlike the default scene (backdrop, margins, sizes,
 concentration, aspect ratio, colours), and ``NOISY_DARK`` two hard cases at once (black,
-white or cream beads in a noisy photograph); all must meet the same gates.
+white or cream beads in a noisy or compressed photograph); all must meet the same gates.
 
 The default run paints modest tubes (1600 x 400 clean, 1200 x 300 hard cases); the
 ``slow`` sweep repeats every gate over more seeds and every pattern. All the default
@@ -48,9 +48,11 @@ FRACTION_CLEAN, FRACTION_HARD = 0.015, 0.03  # ours, derived in the module docst
 TILTS = sorted(name for name in HARD_CASES if name.startswith("tilt_"))
 # two hard cases at once that pass alone: bead colours that hue cannot tell apart (or a dark
 # one) in a noisy photograph, where noise spreads the dark colour's log chromaticity several
-# times more than the light one's; the same gates
-NOISY_DARK = {f"{colours}+noise_8": {**HARD_CASES[colours], **HARD_CASES["noise_8"]}
-              for colours in ("black_white", "white_black", "cream_black")}
+# times more than the light one's, or a compressed one, where one broad component can hold
+# black and the voids; the same gates
+NOISY_DARK = {f"{colours}+{defect}": {**HARD_CASES[colours], **HARD_CASES[defect]}
+              for colours, defect in (("black_white", "noise_8"), ("white_black", "noise_8"),
+                                      ("cream_black", "noise_8"), ("black_white", "jpeg_60"))}
 
 # Clean photographs that differ from the default scene in ways a lab's pictures do: the
 # clean gate (<= 0.01) holds for each.

@@ -187,3 +187,24 @@ def test_a_lit_face_counts_inside_its_bead_and_a_glint_on_it_is_the_dark_colour(
     # without the rule: lit faces are the dark colour, glints the light one
     off, _ = _classify(classify_tube, img, _lut_faces(), (0, 0, 5))
     assert np.all(off[disc(30, 105, 2)] == 1) and np.all(off[disc(28, 28, 1.5)] == 2)
+
+
+def test_a_same_hue_dark_colours_bins_below_its_floor_are_neither():
+    # black (label 2) over the whole brightness axis, as one broad component holding black
+    # and the voids gives it in a compressed photograph: below its dark floor -5.0 the bins
+    # are neither, between floor and lit face disc-flagged, brighter lit-face-flagged; a
+    # dark colour of another hue (no light_w) keeps the disc rule down to the bottom
+    from rockrotate.segment import LIT_ABOVE_CORE, _flag_dim_dark
+
+    axes = np.array([U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO)])
+    centres = W_LO + (np.arange(N_W) + 0.5) / axes[3]
+    lut = np.full((N_U, N_U, N_W), 2, dtype=np.uint8)
+    _flag_dim_dark(lut, axes, 2, -4.0, -0.5, -5.0)
+    below, dim = centres < -5.0, (centres >= -5.0) & (centres < -4.0 + LIT_ABOVE_CORE)
+    assert below.any() and dim.any()
+    assert np.all(lut[:, :, below] == 0)
+    assert np.all(lut[:, :, dim] == 2 | DISC_FLAG)
+    assert np.all(lut[:, :, ~below & ~dim] == 2 | FACE_FLAG)
+    other = np.full((N_U, N_U, N_W), 2, dtype=np.uint8)
+    _flag_dim_dark(other, axes, 2, -4.0, None, -5.0)
+    assert np.all(other[:, :, below] == 2 | DISC_FLAG)
