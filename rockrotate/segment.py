@@ -100,6 +100,8 @@ DARK_GAP = SHADOW_GAP[0]   # two hues this far apart in core log brightness: the
                            # a dark colour (its dim pixels need a disc, :func:`_flag_dim_dark`)
 LIT_ABOVE_CORE = 0.15       # a dark bead's lit face: this much brighter than its colour's core
                            # (mid-shading) [-]; a shadowed layer behind or a void stays below
+NOISY_SIGMA = 2.0 / 255.0  # least sensor noise (sRGB [0, 1]) read from every component's
+                           # chromaticity spread of a noisy photograph (a clean one: far less)
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
 W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
@@ -805,15 +807,22 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     return out
 
 
-def _lit_core(cluster, means, weights, clean=None) -> int:
+def _lit_core(cluster, means, weights, clean=None, noise=None) -> int:
     """A colour cluster's core: its brightest component within ``RIVAL_SHARE`` of the
     heaviest's weight (bead faces are lit; a dimmer component as heavy holds the colour's
     rims, or voids and the shadowed layer behind of its brightness), of those marked
-    ``clean`` (tight without allowing for noise) where the cluster has any."""
+    ``clean`` (tight without allowing for noise) where the cluster has any. With ``noise``
+    (each component's noise level, :func:`_noise_levels`, given for a noisy photograph) the
+    least noisy component is a candidate too: noise splits one colour over several
+    components, and a dimmer, heavier one mixes in the rims, shadows and layer behind."""
+    whole = cluster
     if clean is not None and any(clean[j] for j in cluster):
         cluster = [j for j in cluster if clean[j]]
     top = max(float(weights[j]) for j in cluster)
-    return max((j for j in cluster if weights[j] >= RIVAL_SHARE * top), key=lambda j: means[j][2])
+    eligible = [j for j in cluster if weights[j] >= RIVAL_SHARE * top]
+    if noise is not None:
+        eligible.append(min(whole, key=lambda j: noise[j]))
+    return max(eligible, key=lambda j: means[j][2])
 
 
 def _label_components(means, covs, weights, colors, x=None):
@@ -848,9 +857,12 @@ def _label_components(means, covs, weights, colors, x=None):
     # one's (the log's slope, and clipping at black): a component is tight too when its
     # spread is within TIGHT_FACTOR of what the least noise that explains any component's
     # spread gives at its brightness. A cluster's core is one of its tight-by-spread
-    # components where it has any: the noise-tight rest are its darker, noisier shading.
+    # components where it has any: the noise-tight rest are its darker, noisier shading
+    # (and in a noisy photograph the least noisy one may be it, :func:`_lit_core`).
     clean = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
-    sigma = float(_noise_levels(means[~flat], spread[~flat]).min())
+    levels = _noise_levels(means, spread)
+    sigma = float(levels[~flat].min())
+    noisy = levels if sigma >= NOISY_SIGMA else None
     expected = _noise_spread(means[:, 2], np.full(means.shape[0], sigma))
     tight = clean | (spread <= TIGHT_FACTOR * expected) & ~flat
     for fallback in (False, True):
@@ -873,11 +885,11 @@ def _label_components(means, covs, weights, colors, x=None):
         heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
-        k1 = _lit_core(order[0], means, weights, clean)
+        k1 = _lit_core(order[0], means, weights, clean, noisy)
         mass_1 = float(weights[order[0]].sum())
         k2 = None
         candidates = []
-        heads = [_lit_core(cl, means, weights, clean) for cl in order]
+        heads = [_lit_core(cl, means, weights, clean, noisy) for cl in order]
         # a colour of the first one's hue a shadow's gap brighter (white beside black) can
         # be split over clusters (its shading spans more than SHADE_RANGE): together they
         # weigh against being the first colour's highlight

@@ -332,3 +332,18 @@ def test_noise_spread_is_the_log_chromaticity_spread_of_sensor_noise(rng, value)
     # and the noise level it reads back from that spread is the one put in
     level = _noise_levels(np.array([[0.0, 0.0, w]]), np.array([feat[:, 0].std()]))[0]
     assert level * 255.0 == pytest.approx(sigma, rel=0.1)
+
+
+def test_in_a_noisy_photograph_the_least_noisy_component_can_be_a_clusters_core():
+    # black in a twin.render photograph with noise 8 (left pattern, packing seed 1003): its
+    # lit faces (0, w -3.84) and a heavier dimmer component (1, w -4.27) that mixes in its
+    # rims and the layer behind; by weight alone the dim one was the core (I_s off by 0.093)
+    from rockrotate.segment import _lit_core
+
+    means = np.array([[0.03, 0.15, -3.84], [0.03, -0.13, -4.27]])
+    spread = np.array([0.334, 0.439])
+    weights = np.array([0.194, 0.386])
+    levels = _noise_levels(means, spread)
+    assert levels[0] < levels[1]
+    assert _lit_core([0, 1], means, weights) == 1
+    assert _lit_core([0, 1], means, weights, noise=levels) == 0
