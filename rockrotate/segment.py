@@ -20,8 +20,9 @@ cluster is unlit when its brightest component lies a shadow's gap below that of 
 other), the brightest (bead faces are lit; voids and the layer behind are dark and can
 outweigh a bead colour) and the brightest of those nearly as heavy as it and unlike it
 (another hue, or the same hue but ``SHADOW_GAP[0]`` brighter or darker) are the cores of the
-bead colours; when that second one is only the first's shadow (same hue, a shadow's gap
-darker, far lighter) the beads have one colour. Other components join a core when they are
+bead colours (tight in chromaticity, allowing for the sensor noise that spreads a dark
+colour's log chromaticity more than a light one's); when that second one is only the first's
+shadow (same hue, a shadow's gap darker, far lighter) the beads have one colour. Other components join a core when they are
 its own shading or highlight; the rest are "neither" (the shadowed layer of beads behind,
 voids).
 
@@ -99,6 +100,8 @@ DARK_GAP = SHADOW_GAP[0]   # two hues this far apart in core log brightness: the
                            # a dark colour (its dim pixels need a disc, :func:`_flag_dim_dark`)
 LIT_ABOVE_CORE = 0.15       # a dark bead's lit face: this much brighter than its colour's core
                            # (mid-shading) [-]; a shadowed layer behind or a void stays below
+NOISY_SIGMA = 2.0 / 255.0  # least sensor noise (sRGB [0, 1]) read from every component's
+                           # chromaticity spread of a noisy photograph (a clean one: far less)
 MAX_MAHALANOBIS = 25.0     # squared Mahalanobis distance of an unseen colour [-]
 U_LO, U_HI, N_U = -4.0, 4.0, 64        # LUT axes of log chromaticity
 W_LO, W_HI, N_W = -7.5, 1.5, 96        # LUT axis of illumination-corrected log brightness
@@ -383,12 +386,14 @@ def _lookup_table_cached(model):
         # blurred, from the dark colour (black and white)
         light_w = (float(np.average(arr["means"][light, 2], weights=arr["weights"][light]))
                    if light.any() and model.cores is None else None)
-        _flag_dim_dark(lut, axes, dark, float(model.dark_floor[2]), light_w)
+        _flag_dim_dark(lut, axes, dark, float(model.dark_floor[2]), light_w,
+                       float(model.dark_floor[1]))
     lut.setflags(write=False)
     return lut, axes
 
 
-def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) -> None:
+def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None,
+                   floor_w: float = -np.inf) -> None:
     """Flag the bins that a dark colour's beads decide by their surroundings (in place).
 
     The dark colour's bins dimmer than its lit faces (``core_w + LIT_ABOVE_CORE``) get
@@ -405,7 +410,9 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) 
     blurred rim reach a dark colour's lit shading too, but in gaps between light beads), and
     the light colour's bins between the dark core and ``light_w`` get ``kernels.GLINT_FLAG``:
     a highlight on a dark bead is as bright as a light bead's shaded rim, and is the dark
-    colour where that encloses it.
+    colour where that encloses it. Its bins below ``floor_w`` (its dark floor) are then
+    neither: there the voids lie, which one broad component can hold together with the
+    colour when compression or noise blurs the gap between them.
     """
     from .kernels import DISC_FLAG, FACE_FLAG, GLINT_FLAG, HIGHLIGHT_FLAG
 
@@ -424,6 +431,10 @@ def _flag_dim_dark(lut, axes, label: int, core_w: float, light_w: float | None) 
     block = lut[:, :, ~dim]
     block[block == label] |= FACE_FLAG
     lut[:, :, ~dim] = block
+    below = centres < floor_w
+    block = lut[:, :, below]
+    block[block == label | DISC_FLAG] = 0
+    lut[:, :, below] = block
     glint = bright & (centres < light_w)
     block = lut[:, :, glint]
     block[block == 3 - label] |= GLINT_FLAG
@@ -719,6 +730,32 @@ def _chroma_distance(m1, c1, m2, c2) -> float:
     return math.sqrt(max(c * d0 * d0 - 2.0 * b * d0 * d1 + a * d1 * d1, 0.0) / (a * c - b * b))
 
 
+_NOISE_SIGMAS = np.geomspace(1e-3, 0.3, 64)   # sensor noise levels of an sRGB value [-]
+
+
+def _noise_spread(w, sigma) -> NDArray[np.float64]:
+    """Standard deviation of ``l = log(linear(v) + EPS)`` when the sRGB value ``v`` in [0, 1]
+    at log brightness ``w`` carries Gaussian noise ``sigma`` (clipped to the value range):
+    the log chromaticity spread that sensor noise alone gives a colour there [-]."""
+    table = log_table(8)
+    v0 = np.interp(np.asarray(w, dtype=np.float64), table, np.linspace(0.0, 1.0, table.size))
+    nodes, wts = np.polynomial.hermite_e.hermegauss(24)
+    wts = wts / wts.sum()
+    v = np.clip(v0[..., None] + np.asarray(sigma, dtype=np.float64)[..., None] * nodes, 0, 1)
+    lv = np.log(_srgb_to_linear(v) + EPS)
+    mean = lv @ wts
+    return np.sqrt(np.maximum((lv - mean[..., None]) ** 2 @ wts, 0.0))
+
+
+def _noise_levels(means, spread) -> NDArray[np.float64]:
+    """Sensor noise (sRGB, [0, 1]) that would spread each component's chromaticity as much as
+    it is, at its brightness (the largest tried where even that stays below it) [-]."""
+    w = np.asarray(means)[:, 2]
+    grid = _noise_spread(w[:, None], _NOISE_SIGMAS[None, :])   # (K, S), rising in sigma
+    return np.array([np.interp(s, np.maximum.accumulate(g), _NOISE_SIGMAS)
+                     for g, s in zip(grid, spread)])
+
+
 def _quad_form_2(d, m) -> NDArray:
     """``d_n' m d_n`` for rows ``d`` (N, 2) and a symmetric (2, 2) ``m``."""
     return m[0, 0] * d[:, 0] ** 2 + 2.0 * m[0, 1] * d[:, 0] * d[:, 1] + m[1, 1] * d[:, 1] ** 2
@@ -770,12 +807,22 @@ def _colour_clusters(means, covs, members=None) -> list[list[int]]:
     return out
 
 
-def _lit_core(cluster, means, weights) -> int:
+def _lit_core(cluster, means, weights, clean=None, noise=None) -> int:
     """A colour cluster's core: its brightest component within ``RIVAL_SHARE`` of the
     heaviest's weight (bead faces are lit; a dimmer component as heavy holds the colour's
-    rims, or voids and the shadowed layer behind of its brightness)."""
+    rims, or voids and the shadowed layer behind of its brightness), of those marked
+    ``clean`` (tight without allowing for noise) where the cluster has any. With ``noise``
+    (each component's noise level, :func:`_noise_levels`, given for a noisy photograph) the
+    least noisy component is a candidate too: noise splits one colour over several
+    components, and a dimmer, heavier one mixes in the rims, shadows and layer behind."""
+    whole = cluster
+    if clean is not None and any(clean[j] for j in cluster):
+        cluster = [j for j in cluster if clean[j]]
     top = max(float(weights[j]) for j in cluster)
-    return max((j for j in cluster if weights[j] >= RIVAL_SHARE * top), key=lambda j: means[j][2])
+    eligible = [j for j in cluster if weights[j] >= RIVAL_SHARE * top]
+    if noise is not None:
+        eligible.append(min(whole, key=lambda j: noise[j]))
+    return max(eligible, key=lambda j: means[j][2])
 
 
 def _label_components(means, covs, weights, colors, x=None):
@@ -806,7 +853,18 @@ def _label_components(means, covs, weights, colors, x=None):
     k1 = k2 = None
     # tight components first; if they hold one colour only, look again among all (a bead
     # colour that absorbed glare or edges can be broad) before calling the beads one colour
-    tight = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
+    # Sensor noise spreads a dark colour's log chromaticity several times more than a light
+    # one's (the log's slope, and clipping at black): a component is tight too when its
+    # spread is within TIGHT_FACTOR of what the least noise that explains any component's
+    # spread gives at its brightness. A cluster's core is one of its tight-by-spread
+    # components where it has any: the noise-tight rest are its darker, noisier shading
+    # (and in a noisy photograph the least noisy one may be it, :func:`_lit_core`).
+    clean = (spread <= max(0.3, TIGHT_FACTOR * spread[~flat].min())) & ~flat
+    levels = _noise_levels(means, spread)
+    sigma = float(levels[~flat].min())
+    noisy = levels if sigma >= NOISY_SIGMA else None
+    expected = _noise_spread(means[:, 2], np.full(means.shape[0], sigma))
+    tight = clean | (spread <= TIGHT_FACTOR * expected) & ~flat
     for fallback in (False, True):
         clusters = _colour_clusters(means, covs, np.flatnonzero(tight))
         if fallback:   # broad components as they are: chained, they would join every hue
@@ -827,11 +885,11 @@ def _label_components(means, covs, weights, colors, x=None):
         heavy = [cl for cl in lit if float(weights[cl].sum()) >= RIVAL_SHARE * top_mass]
         first = max(heavy, key=lambda cl: means[max(cl, key=lambda j: weights[j])][2])
         order = [first] + [cl for cl in order if cl is not first]
-        k1 = _lit_core(order[0], means, weights)
+        k1 = _lit_core(order[0], means, weights, clean, noisy)
         mass_1 = float(weights[order[0]].sum())
         k2 = None
         candidates = []
-        heads = [_lit_core(cl, means, weights) for cl in order]
+        heads = [_lit_core(cl, means, weights, clean, noisy) for cl in order]
         # a colour of the first one's hue a shadow's gap brighter (white beside black) can
         # be split over clusters (its shading spans more than SHADE_RANGE): together they
         # weigh against being the first colour's highlight
