@@ -65,14 +65,14 @@ CAMERAS = {
 #: rim's JPEG ringing or a bed's uneven end for the interior edge (corners 6-8 px -> <= 1.1 px
 #: off on the mixed pattern): black_white 0.025 (left and bottom); with the black lit-face
 #: and glint rules (kernels FACE_FLAG / GLINT_FLAG) bottom 0.016, left 0.030 (fit seeds 0-5
-#: on left: 0.016-0.031).
+#: on left: 0.016-0.031); with the dark floor cut and the noise-aware fit 0.025.
 #: Each known failure carries a ceiling just above its measured error: the test fails outright
 #: above it (a strict xfail would hide a regression - the shorter colour fit once took
 #: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
 #: fails when the setting meets the gate (then remove it here).
 KNOWN_FAILURES = {
-    "black_white": (0.035, "0.030 (left; fit seeds 0.016-0.031): the layer behind, beside "
-                           "the small black beads, reads black"),
+    "black_white": (0.035, "0.025 (fit seeds move it 0.016-0.031): the layer behind, "
+                           "beside the small black beads, reads black"),
 }
 
 
