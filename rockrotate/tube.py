@@ -14,9 +14,12 @@ are textured too, only less: linear, the threshold can split the two bead colour
 the beads from their surroundings). Each side is then refined at full
 resolution: along lines parallel to the side the variance of the pixel values is low outside
 (uniform wall or background) and high inside (beads), and the side lies where that variance
-crosses halfway between the two levels. Fitting a line to the crossing in several segments per
-side also refines the angle. Both steps use only the contrast between a textured interior and
-its untextured surroundings, not any colour.
+crosses halfway between the two levels (a long, faint tail beyond a sudden drop of the texture
+is a noisy or JPEG-ringing wall, not beads). Where a bed stops short of the wall (an empty top,
+an end), an untextured band at the level of the bed's gaps followed by a sharp brightness step
+is the wall's edge (:func:`_wall_edge`). Fitting a line to the crossing in several segments per
+side also refines the angle. Both steps use only contrast (texture, and brightness at a wall's
+edge), not any colour.
 """
 from __future__ import annotations
 

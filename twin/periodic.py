@@ -518,13 +518,14 @@ def _run_meta(run: Path) -> dict:
     return meta
 
 
-def run_camera(run):
+def run_camera(run, meta: dict | None = None):
     """The camera a finished periodic run photographed with, as the current renderer reads it
-    (options the run's version did not have take their defaults)."""
+    (options the run's version did not have take their defaults); ``meta``: its twin.toml,
+    if already read."""
     from .render import Camera
 
     try:
-        return Camera.from_dict(_run_meta(Path(run))["camera"])
+        return Camera.from_dict((meta or _run_meta(Path(run)))["camera"])
     except TypeError as error:
         raise SimulationError(f"{Path(run) / 'twin.toml'}: [camera]: {error}") from None
 
@@ -552,7 +553,7 @@ def rephotograph(run, out, *, camera=None) -> Path:
     meta = _run_meta(run)
     spec = ExperimentSpec(**meta["experiment"])
     config = PeriodicConfig(**meta["periodic_rung"])
-    before = run_camera(run)
+    before = run_camera(run, meta)
     camera = camera or before
     same_truth = all(getattr(camera, name) == getattr(before, name) for name in _LABEL_OPTIONS)
     side, length = spec.height_cm * CM, spec.length_cm * CM
