@@ -87,7 +87,8 @@ MIN_COLOUR_WEIGHT = 0.04   # least share of the tube's pixels of a bead colour [
 FALLBACK_WEIGHT = 0.15     # least weight of a chromatically broad bead colour [-]
 RIVAL_SHARE = 0.7          # a second-colour candidate this close in mass to the heaviest [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
-SAME_HUE_SHARE = 0.25      # share of a same-hue pair's brightness gap that is shading [-]
+SAME_HUE_SHARE = 1 / 3     # share of a same-hue pair's brightness gap that is the lighter
+                           # colour's shading [-] (rendered white beads' rims: 0.94 of 3.3)
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
 FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core [-]: a lit
                            # bead's rim, lit by the ambient share (>= ~0.2) alone
@@ -188,7 +189,8 @@ class ColourModel:
     dark_floor : (int, float, float) or None
         ``(label, floor, core_w)`` of the darker colour when it is dark: hues too alike (e.g.
         black and white; pixels between its floor, a minimum-error threshold against the
-        shadow below, and its core brightness are that colour), or two hues whose cores lie
+        shadow below but no deeper than ``SHADE_RANGE`` below the colour's mean brightness,
+        and its core brightness are that colour), or two hues whose cores lie
         ``DARK_GAP`` or more apart in brightness (black and cream; the floor is its shade
         floor). Its pixels dimmer than its lit faces, and the bright "neither" ones, are then
         decided by their surroundings (the dark-disc rule, :func:`_flag_dim_dark`).
@@ -948,7 +950,7 @@ def _label_components(means, covs, weights, colors, x=None):
         m_near = core_stats[near][0]
         same_hue = d[near] <= CHROMA_DISTINCT
         # one hue for both colours: a component darker than the lighter core by less than
-        # a quarter of the cores' brightness gap is that colour's shading (a sphere's lit
+        # a third of the cores' brightness gap is that colour's shading (a sphere's lit
         # face spans ~1.5 in w); the darker colour's shading below it is its dark floor's
         shade = SHADE_RANGE
         if not distinct and m_near[2] == brightest and means[k][2] < brightest:
@@ -976,7 +978,16 @@ def _label_components(means, covs, weights, colors, x=None):
         below = x[x[:, 2] < 0.5 * (wd + wb), 2]
         t = _minimum_error_threshold(below, wd - 3.0, wd + 0.5 * SHADE_RANGE)
         if t is not None and t < wd:
-            dark = (int(classes[kd]), float(t), float(wd))
+            # the fit splits a dark colour over one to three components (lit faces; rims
+            # together with the layer behind as dark), differently from seed to seed, but the
+            # weighted mean of its class holds still: few of its bead pixels lie more than its
+            # shading's range below that (blurred rims: the painter's black loses up to 0.008
+            # of fraction_a), the layer behind and voids do, and a floor deeper than that let
+            # their pixels beside a dark bead count as its rim (twin.render's white beads
+            # behind, 12 % bright, beside black ones)
+            own = classes == classes[kd]
+            mean_d = float(np.average(means[own, 2], weights=weights[own]))
+            dark = (int(classes[kd]), max(float(t), mean_d - SHADE_RANGE), float(wd))
     core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)

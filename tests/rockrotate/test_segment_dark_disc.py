@@ -208,3 +208,40 @@ def test_a_same_hue_dark_colours_bins_below_its_floor_are_neither():
     other = np.full((N_U, N_U, N_W), 2, dtype=np.uint8)
     _flag_dim_dark(other, axes, 2, -4.0, None, -5.0)
     assert np.all(other[:, :, below] == 2 | DISC_FLAG)
+
+
+def test_black_and_white_rendered_white_rims_are_white_and_black_has_no_deep_floor():
+    # The mixture fitted to twin.render's black-and-white photograph ("left" pattern, fit
+    # seed 0): a floor (0), the flat void (1), black as one broad component holding its lit
+    # faces, its rims and the dim layer of white beads behind (2), white's shaded rims (3,
+    # 1.26 below its core, a third of the cores' gap 3.78), its mid shading (4) and lit faces
+    # (5). White's rims were neither (a quarter of the gap: -0.009 in I_s), and black's
+    # minimum-error floor (-5.43) took the layer behind beside black beads for their rims.
+    from rockrotate.segment import EPS, SHADE_RANGE, _label_components, _srgb_to_linear
+
+    s = (0.045, 0.045)
+    rows = [(0.116, (0.0, 0.0, -6.036), (*s, 0.133)),
+            (0.227, (0.072, -0.122, -4.279), (*s, 0.045)),
+            (0.375, (0.0, 0.0, -4.115), (*s, 0.529)),
+            (0.046, (0.0, 0.0, -1.591), (*s, 0.553)),
+            (0.096, (0.0, 0.0, -0.825), (*s, 0.321)),
+            (0.140, (0.0, 0.0, -0.336), (*s, 0.172))]
+    weights = np.array([r[0] for r in rows])
+    means = np.array([r[1] for r in rows], dtype=float)
+    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(weights), size=4000, p=weights / weights.sum())
+    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
+                                                                           axis2=2))[pick]
+    classes, _, _, _, _, dark = _label_components(means, covs, weights / weights.sum(), None, x)
+    assert classes[3] == classes[4] == classes[5] != 0
+    assert classes[2] not in (0, classes[5]) and classes[0] == classes[1] == 0
+    assert dark is not None and dark[0] == classes[2]
+    # the floor: no deeper than black's shading range below its mean, so above the layer
+    # behind's darker half (sRGB 20 and less: white at 12 %, shaded), below black's rim lit
+    # by the ambient light alone (46 x 0.5 = sRGB 23)
+    def w(srgb):
+        return float(np.log(_srgb_to_linear(srgb / 255.0) + EPS))
+
+    assert dark[1] >= -4.115 - SHADE_RANGE - 1e-9
+    assert w(20) < dark[1] < w(23)

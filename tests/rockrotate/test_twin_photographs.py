@@ -66,14 +66,15 @@ CAMERAS = {
 #: off on the mixed pattern): black_white 0.025 (left and bottom); with the black lit-face
 #: and glint rules (kernels FACE_FLAG / GLINT_FLAG) bottom 0.016, left 0.030 (fit seeds 0-5
 #: on left: 0.016-0.031); with the dark floor cut and the noise-aware fit 0.025.
+#: Session 7: white's shaded rims (a component 0.94-1.26 below its core) are white again, and
+#: black's floor lies no deeper than its shading's range below its class's mean (the layer
+#: behind, beside black beads, read as their rims): black_white 0.014 (left; fit seeds 0-5:
+#: 0.006-0.024, seed 4 on left the one above 0.02). No setting is a known failure now.
 #: Each known failure carries a ceiling just above its measured error: the test fails outright
 #: above it (a strict xfail would hide a regression - the shorter colour fit once took
 #: black_white from 0.063 to 0.367 unseen), xfails between the ceiling and the gate, and
 #: fails when the setting meets the gate (then remove it here).
-KNOWN_FAILURES = {
-    "black_white": (0.035, "0.025 (fit seeds move it 0.016-0.031): the layer behind, "
-                           "beside the small black beads, reads black"),
-}
+KNOWN_FAILURES: dict = {}
 
 
 def _packing(rng, phi):
