@@ -779,6 +779,23 @@ def lit_face(lab, k, w, face):
 
 
 @njit(**JIT)
+def strided_grey(img, step, scale, out):
+    """Grey of every ``step``-th pixel of every ``step``-th row, in one pass:
+    ``out[i, j] = (c0 + c1 + c2) * scale`` of pixel ``(i step, j step)``, float32 arithmetic
+    as NumPy's ``astype(float32)``, ``+=``, ``*=`` (a float64 image's sums in float64, then
+    float32). ``out`` (ceil(H / step), ceil(W / step)) float32; returns 0."""
+    s = np.float32(scale)
+    for i in range(out.shape[0]):
+        row = img[i * step]
+        for j in range(out.shape[1]):
+            v = np.float32(row[j * step, 0])
+            v = np.float32(v + row[j * step, 1])
+            v = np.float32(v + row[j * step, 2])
+            out[i, j] = np.float32(v * s)
+    return 0
+
+
+@njit(**JIT)
 def segment_levels(vals, n_seg, quantile, full_scale, mean, dark):
     """Mean grey and a dark grey level (the ``quantile`` point, to 1/256 of ``full_scale``)
     over positions, per segment; grey is the mean of the channels.
@@ -821,8 +838,9 @@ def segment_levels(vals, n_seg, quantile, full_scale, mean, dark):
 
 
 @njit(**JIT)
-def segment_std(vals, n_seg, out):
-    """Standard deviation over positions, channels summed in quadrature, per segment.
+def segment_std(vals, n_seg, out, grey):
+    """Standard deviation over positions, channels summed in quadrature, per segment; and
+    the mean grey (mean of the channels) as :func:`segment_levels` has it, to the bit.
 
     Parameters
     ----------
@@ -832,16 +850,20 @@ def segment_std(vals, n_seg, out):
         Equal runs of positions.
     out : (n_t, n_seg) float64
         Output: ``sqrt(sum_c var_c)`` over each run's positions (float64 sums).
+    grey : (n_t, n_seg) float64, or shape (0, 0)
+        Output, with three channels (else not written): the mean grey [the samples' units].
     """
     n_t, n_pos, n_ch = vals.shape
     m = n_pos // n_seg
     if n_ch == 3:
         # the three channels in one walk over the positions (six independent sums; each
         # channel's sums in the same order as below, so the same result to the bit)
+        want_grey = grey.shape[0] > 0
         for a in range(n_t):
             row = vals[a]
             for g in range(n_seg):
                 r1 = r2 = g1 = g2 = b1 = b2 = 0.0
+                level = 0.0
                 for k in range(g * m, (g + 1) * m):
                     v0 = float(row[k, 0])
                     v1 = float(row[k, 1])
@@ -852,6 +874,15 @@ def segment_std(vals, n_seg, out):
                     g2 += v1 * v1
                     b1 += v2
                     b2 += v2 * v2
+                    if want_grey:
+                        # as segment_levels adds (a float32 sample's float() stays float32)
+                        v = 0.0
+                        v += v0
+                        v += v1
+                        v += v2
+                        level += v / 3
+                if want_grey:
+                    grey[a, g] = level / m
                 total = 0.0
                 mean = r1 / m
                 total += max(r2 / m - mean * mean, 0.0)

@@ -202,16 +202,18 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
     col = np.floor(xy[:, 0]).astype(np.int64)
     row = np.floor(xy[:, 1]).astype(np.int64)
     inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
-    pix = rgb[row[inside], col[inside]]
-    if order == "bgr":
-        pix = pix[:, ::-1]
-    sat = np.iinfo(rgb.dtype).max
-    ok = (pix[:, 0] < sat) & (pix[:, 1] < sat) & (pix[:, 2] < sat)
-    pix = pix[ok]
+    if not inside.all():
+        rc, row, col = rc[inside], row[inside], col[inside]
+    pix = rgb[row, col]
+    # no channel clipped (a contiguous (N, 3) array: one reduction)
+    ok = pix.max(axis=1) < np.iinfo(rgb.dtype).max
+    if not ok.all():
+        pix, rc = pix[ok], rc[ok]
     if pix.shape[0] < 50:
         raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
                               f"({pix.shape[0]}) to fit a colour model")
-    rc = rc[inside][ok]
+    if order == "bgr":
+        pix = pix[:, ::-1]
     design = _design(np.stack([rc[:, 1] / n_cols - 0.5, rc[:, 0] / n_rows - 0.5], axis=1))
     return _Sample(feat=features(pix), design=design, coef=np.zeros(design.shape[1]))
 
@@ -421,17 +423,21 @@ def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
 def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1,
                         serial: bool = False) -> list:
     """The size-check windows' (labels, brightness), each classified on its own (``serial``:
-    on the calling thread alone)."""
+    each on one thread, the windows on the free threads: another thread runs a kernel)."""
     tube = prep.tube
-    windows = []
-    for start, width in _size_windows(tube, widen):
+
+    def classified(window):
+        start, width = window
         sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
         _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
                                            brightness=True, order=prep.order, serial=serial)
-        windows.append((lab, w))
-    return windows
+        return lab, w
+
+    windows = _size_windows(tube, widen)
+    # the parallel kernel must not run on two threads at once: in turn without ``serial``
+    return shared_map(classified, windows) if serial else [classified(w) for w in windows]
 
 
 def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False

@@ -30,7 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import profile_crossing, segment_levels, segment_std
+from .kernels import profile_crossing, segment_levels, segment_std, strided_grey
+from .threads import shared_map
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -202,20 +203,20 @@ def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
     return _refine(rgb, coarse, search_px=4.0 * step + 8.0)
 
 
-def _grey(rgb) -> NDArray[np.float32]:
-    """Mean of the three channels on the 0..255 scale, float32 (any dtype, strided views)."""
+def _strided_grey(rgb, step) -> NDArray[np.float32]:
+    """Mean of the three channels on the 0..255 scale of ``rgb[::step, ::step]``, float32 (any
+    dtype), in one pass over the strided pixels (``kernels.strided_grey``)."""
     scale = 255.0 / 65535.0 if rgb.dtype == np.uint16 else (255.0 if rgb.dtype.kind == "f" else 1.0)
-    grey = rgb[..., 0].astype(np.float32)
-    grey += rgb[..., 1]
-    grey += rgb[..., 2]
-    grey *= np.float32(scale / 3.0)
-    return grey
+    out = np.empty(((rgb.shape[0] + step - 1) // step, (rgb.shape[1] + step - 1) // step),
+                   dtype=np.float32)
+    strided_grey(rgb, int(step), scale / 3.0, out)
+    return out
 
 
 def _coarse_rectangle(rgb, step, name):
     import cv2
 
-    small = _grey(rgb[::step, ::step])
+    small = _strided_grey(rgb, step)
     k = _TEXTURE_WINDOW
     mean = cv2.boxFilter(small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     mean2 = cv2.boxFilter(small * small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
@@ -313,7 +314,8 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     The lines are ``_PROFILE_STEP`` apart from ``_INNER_SEARCH`` x ``search_px`` inside to
     ``search_px`` outside (a bed may end short of the wall: deeper in); only those within
     ``_FINE_MARGIN`` of where a first pass, every ``_COARSE_EVERY``-th line, finds the edge
-    are sampled, the others interpolated from that pass (they only set the wall's level).
+    are sampled (the first pass's among them already), the others interpolated from that
+    pass (they only set the wall's level).
     """
     usable = 0.9 * length
     per_seg = max(1, int(min(max(usable, 16), _PROFILE_POSITIONS) // n_seg))
@@ -334,7 +336,11 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
         return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
             lines
     var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
-    near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN))
+    # the first pass's own lines hold their values already (interpolated at the nodes)
+    sampled = np.zeros(t.size, dtype=bool)
+    sampled[first] = True
+    near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN)
+                          & ~sampled)
     var[near] = _line_std(rgb, start_xy, direction, normal, s, t[near], n_seg, per_seg)
     return var, t, centres, lines
 
@@ -342,19 +348,30 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
 @dataclass(frozen=True, slots=True)
 class _Lines:
     """Lines parallel to a side, per segment: offsets ``t`` [px], standard deviation along
-    each line (channels summed), mean grey and a dark grey level (``_DARK_QUANTILE``)
-    [grey levels of 0..255], arrays of shape (n_offsets, n_seg)."""
+    each line (channels summed) and mean grey [grey levels of 0..255], arrays of shape
+    (n_offsets, n_seg); the lines' samples (n_offsets, n_positions, 3) and their grey level
+    [of 0..255] per unit, for :meth:`dark`."""
 
     t: NDArray
     std: NDArray
     mean: NDArray
-    dark: NDArray
+    samples: NDArray
+    unit: float
+
+    def dark(self, rows) -> NDArray:
+        """A dark grey level (``_DARK_QUANTILE``) of lines ``rows`` (indices), per segment
+        (len(rows), n_seg) [grey levels of 0..255]."""
+        n_seg = self.std.shape[1]
+        mean, dark = np.empty((len(rows), n_seg)), np.empty((len(rows), n_seg))
+        segment_levels(np.ascontiguousarray(self.samples[rows]), n_seg, _DARK_QUANTILE,
+                       255.0 / self.unit, mean, dark)
+        return dark * self.unit
 
 
 def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=False):
     """Per line (offset ``t`` along ``normal``) and segment of positions ``s``: standard
     deviation of the bilinear samples, channels summed [grey levels of 0..255]; with
-    ``levels`` a :class:`_Lines` that also holds each line's mean and dark grey level."""
+    ``levels`` a :class:`_Lines` that also holds each line's mean grey and its samples."""
     import cv2
 
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
@@ -369,15 +386,14 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     # linear in the blend fraction of a pixel that straddles a uniform wall and the textured
     # interior, so halfway is the edge
     var = np.empty((t.size, n_seg))
+    mean = np.empty((t.size, n_seg) if levels else (0, 0))
     vals = np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1))
-    segment_std(vals, n_seg, var)
+    segment_std(vals, n_seg, var, mean)
     unit = 255.0 / 65535.0 if rgb.dtype == np.uint16 else 255.0 if rgb.dtype.kind == "f" else 1.0
     var *= unit
     if not levels:
         return var
-    mean, dark = np.empty((t.size, n_seg)), np.empty((t.size, n_seg))
-    segment_levels(vals, n_seg, _DARK_QUANTILE, 255.0 / unit, mean, dark)
-    return _Lines(t=t, std=var, mean=mean * unit, dark=dark * unit)
+    return _Lines(t=t, std=var, mean=mean * unit, samples=vals, unit=unit)
 
 
 def _crossing(profile, t, search_px):
@@ -430,7 +446,7 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
-def _wall_edge(lines: _Lines, j: int, edge: float, floor: float):
+def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
     """Offset of the tube wall beyond a bed that stops short of it, or None.
 
     Where the bed does not fill the tube (its empty top, or an end), the texture ends at the
@@ -442,7 +458,8 @@ def _wall_edge(lines: _Lines, j: int, edge: float, floor: float):
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
     :func:`_crossing` finds the surroundings), until the mean steps by at least ``_WALL_STEP``
     from a line at the gaps' level 0.5 px or more beyond ``edge``: the wall's edge is where
-    the mean crosses halfway.
+    the mean crosses halfway. ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed
+    on those 1-8 px inside ``edge`` only.
     """
     t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
     inside = (t < edge - 1.0) & (t >= edge - 8.0)
@@ -450,7 +467,7 @@ def _wall_edge(lines: _Lines, j: int, edge: float, floor: float):
     if not inside.any() or beyond.size < 2 or beyond[0] == 0:
         return None
     faint = max(floor + max(3.0, 0.5 * floor), _BAND_TEXTURE * float(std[inside].max()))
-    gaps = float(lines.dark[inside, j].min())
+    gaps = float(dark[inside, j].min())
     for k in beyond:
         if t[k - 1] > edge + 0.5 and abs(mean[k - 1] - gaps) <= _GAP_MATCH and \
                 abs(mean[k] - mean[k - 1]) >= _WALL_STEP / 2 and \
@@ -467,6 +484,26 @@ def _wall_edge(lines: _Lines, j: int, edge: float, floor: float):
     return None
 
 
+def _side_hits(rgb, start, direction, normal, length, n_seg, search_px) -> list:
+    """One side's (segment centre, edge offset) [px] of the segments that find an edge (the
+    texture's end, or the wall's edge beyond a bed that stops short of it)."""
+    var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length, search_px,
+                                            n_seg)
+    hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
+    # a bed short of the wall or the end cap: the wall's edge beyond it; the gaps' levels
+    # of the lines inside the edges only
+    floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
+    rows = np.zeros(lines.t.size, dtype=bool)
+    for _, e in hits:
+        if e is not None:
+            rows |= (lines.t < e - 1.0) & (lines.t >= e - 8.0)
+    dark = np.full(lines.std.shape, np.nan)
+    if rows.any():
+        dark[rows] = lines.dark(np.flatnonzero(rows))
+    return [(c, e if (w := _wall_edge(lines, dark, j, e, floors[j])) is None else w)
+            for j, (c, e) in enumerate(hits) if e is not None]
+
+
 def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
     """Sub-pixel sides and angle from variance profiles across each side."""
     along, across = coarse.along_xy, coarse.across_xy
@@ -480,14 +517,9 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         "right": (corners[1], across, along, big_h, 3),
     }
     offsets, slopes = {}, []
-    for key, (start, direction, normal, length, n_seg) in sides.items():
-        var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length,
-                                                search_px, n_seg)
-        hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
-        # a bed short of the wall or the end cap: the wall's edge beyond it
-        floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
-        hits = [(c, e if (w := _wall_edge(lines, j, e, floors[j])) is None else w)
-                for j, (c, e) in enumerate(hits) if e is not None]
+    # the sides on the free threads (OpenCV and the kernels release the GIL), in order
+    found = shared_map(lambda side: _side_hits(rgb, *side, search_px), sides.values())
+    for (key, (_, _, _, length, _)), hits in zip(sides.items(), found):
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue

@@ -300,3 +300,48 @@ def test_clipped_pixels_take_the_bead_that_encloses_them(paint, case, share):
         assert (labels[clipped] == painted.tube_labels[clipped]).mean() >= share
     else:
         assert (labels[clipped] == 0).mean() >= share
+
+
+def test_size_check_windows_on_threads_equal_those_in_turn(painted):
+    # with a count running ahead the windows are classified on the free threads (serial
+    # kernels), otherwise in turn (the parallel kernel): the same labels and brightness
+    from rockrotate.measure import _classified_windows, _prepare
+    from rockrotate.segment import fit_samples
+
+    prep = _prepare(painted.image, roi=None, scale=1.0)
+    model = fit_samples([prep.sample], seed=0)
+    in_turn = _classified_windows(model, prep, 1)
+    threaded = _classified_windows(model, prep, 1, serial=True)
+    assert len(in_turn) == len(threaded) == 3
+    for (lab_a, w_a), (lab_b, w_b) in zip(in_turn, threaded):
+        assert np.any(lab_a == 1) and np.any(lab_a == 2)
+        np.testing.assert_array_equal(lab_a, lab_b)
+        np.testing.assert_array_equal(w_a, w_b)
+
+
+def test_sample_leaves_out_clipped_pixels_and_points_outside_the_image(painted):
+    # the colour fit's sample: a lattice point off the image or on a pixel with a clipped
+    # channel is no sample; the others keep their lattice order and channel order
+    from rockrotate.measure import _draw_sample
+    from rockrotate.segment import features
+    from rockrotate.tube import TubeGeometry
+
+    rgb = painted.image.copy()
+    rgb[::7, ::5, 1] = 255
+    tube = TubeGeometry(origin_xy=(-60.0, -30.0), angle_deg=5.0, length_px=700,
+                        height_px=180)
+    got = _draw_sample(rgb, tube, "x")
+    bgr = _draw_sample(np.ascontiguousarray(rgb[..., ::-1]), tube, "x", order="bgr")
+    np.testing.assert_array_equal(got.feat, bgr.feat)
+    np.testing.assert_array_equal(got.design, bgr.design)
+    # the kept samples, independently: every lattice pixel inside and unclipped, in order
+    step = np.sqrt(180 * 700 / 8000)
+    ii, jj = np.meshgrid(np.arange(step / 2, 180, step), np.arange(step / 2, 700, step),
+                         indexing="ij")
+    xy = tube.tube_to_image(np.stack([ii.ravel(), jj.ravel()], axis=1))
+    col, row = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
+    inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
+    pix = rgb[row[inside], col[inside]]
+    pix = pix[(pix < 255).all(axis=1)]
+    assert 0 < len(pix) < inside.sum() < len(xy)
+    np.testing.assert_array_equal(got.feat, features(pix))

@@ -113,3 +113,43 @@ def test_segment_levels_mean_and_dark_level():
         low = np.quantile(grey, 0.1, axis=2, method="lower")
         high = np.quantile(grey, 0.1, axis=2, method="higher")
         assert np.all(dark >= low - full / 256) and np.all(dark <= high + full / 256)
+
+
+def test_segment_std_mean_grey_is_segment_levels_mean_to_the_bit():
+    # the first pass's mean grey comes from the standard deviation's walk, the dark levels
+    # (segment_levels) only for the lines the wall rule reads: the two means must agree
+    from rockrotate.kernels import segment_levels, segment_std
+
+    rng = np.random.default_rng(6)
+    for dtype, full in ((np.uint8, 255.0), (np.uint16, 65535.0), (np.float32, 1.0)):
+        vals = (rng.integers(0, 256, (5, 60, 3)) * (full / 255.0)).astype(dtype)
+        std, grey = np.empty((5, 3)), np.empty((5, 3))
+        segment_std(vals, 3, std, grey)
+        mean, dark = np.empty((5, 3)), np.empty((5, 3))
+        segment_levels(vals, 3, 0.1, full, mean, dark)
+        np.testing.assert_array_equal(grey, mean)
+        alone = np.empty((5, 3))
+        segment_std(vals, 3, alone, np.empty((0, 0)))
+        np.testing.assert_array_equal(std, alone)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+@pytest.mark.parametrize("step", [1, 3, 8])
+def test_strided_grey_is_the_numpy_grey_of_the_strided_view(dtype, step):
+    # the coarse pass's grey in one pass over the strided pixels: the same float32
+    # arithmetic as astype(float32), += and *= on the view (float64 sums for float64)
+    from rockrotate.tube import _strided_grey
+
+    rng = np.random.default_rng(7)
+    full = {np.uint8: 255, np.uint16: 65535}.get(dtype, 1.0)
+    rgb = (rng.random((61, 47, 3)) * full).astype(dtype)
+    view = rgb[::step, ::step]
+    scale = 255.0 / 65535.0 if dtype == np.uint16 else (255.0 if dtype in (np.float32, np.float64)
+                                                        else 1.0)
+    want = view[..., 0].astype(np.float32)
+    want += view[..., 1]
+    want += view[..., 2]
+    want *= np.float32(scale / 3.0)
+    got = _strided_grey(rgb, step)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, want)
