@@ -4,7 +4,8 @@ look-up table's "neither" rule (:func:`lut_neither`).
 
 Kernels take plain arrays, return status codes or counts, never raise, and keep ``.py_func``
 as the plain-Python version for tests. Every per-point loop goes through
-:func:`_component_scores` (one point's log densities under every component).
+:func:`_component_scores` (one point's log densities under every component) or its all-points
+form :func:`_all_scores` (the same arithmetic, vectorised over the points).
 """
 from __future__ import annotations
 
@@ -89,6 +90,37 @@ _NEGLIGIBLE = -36.0   # log of a responsibility share below which it is dropped 
 
 
 @njit(**JIT)
+def _all_scores(xt, means, precisions, log_norms, scores):
+    """:func:`_component_scores` of every point, component by component (a loop over the
+    points that vectorises): ``scores[k, i]`` of the points ``xt[:, i]`` (3, N), the same
+    arithmetic to the bit."""
+    n = xt.shape[1]
+    x0 = xt[0]
+    x1 = xt[1]
+    x2 = xt[2]
+    for k in range(means.shape[0]):
+        pr = precisions[k]
+        p00 = pr[0, 0]
+        p11 = pr[1, 1]
+        p22 = pr[2, 2]
+        p01 = pr[0, 1]
+        p02 = pr[0, 2]
+        p12 = pr[1, 2]
+        mu0 = means[k, 0]
+        mu1 = means[k, 1]
+        mu2 = means[k, 2]
+        norm = log_norms[k]
+        row = scores[k]
+        for i in range(n):
+            d0 = x0[i] - mu0
+            d1 = x1[i] - mu1
+            d2 = x2[i] - mu2
+            m = (p00 * d0 * d0 + p11 * d1 * d1 + p22 * d2 * d2
+                 + 2.0 * (p01 * d0 * d1 + p02 * d0 * d2 + p12 * d1 * d2))
+            row[i] = norm - 0.5 * m
+
+
+@njit(**JIT)
 def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
     """Weighted EM for a Gaussian mixture in 3-D, in place on ``means``, ``covs``, ``weights``.
 
@@ -96,67 +128,78 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
     covariance diagonal. Responsibilities below 2e-16 of a point's largest are dropped.
     Stops when the mean log-likelihood changes by less than ``tol``. Returns the number of
     iterations run, or -1 if a covariance lost positive definiteness.
+
+    Each iteration: all scores (:func:`_all_scores`), each point's responsibilities times
+    its count over their sum (in place), then each component's sums over the points in
+    point order.
     """
     n = x.shape[0]
     k_count = means.shape[0]
-    resp = np.empty(k_count)
     precisions = np.empty((k_count, 3, 3))
     log_norms = np.empty(k_count)
-    stats = np.empty((k_count, 10))    # sum r, sum r x (3), sum r x x' (upper triangle, 6)
+    xt = np.ascontiguousarray(x.T)
+    resp = np.empty((k_count, n))
     prev = -1e300
     it = 0
     for it in range(1, n_iter + 1):
         if _normalise(covs, weights, precisions, log_norms) < 0:
             return -1
+        _all_scores(xt, means, precisions, log_norms, resp)
         total = 0.0
         count_total = 0.0
-        stats[:] = 0.0
         for i in range(n):
-            top = _component_scores(x, i, means, precisions, log_norms, resp)
+            top = -1e300
+            for k in range(k_count):
+                if resp[k, i] > top:
+                    top = resp[k, i]
             acc = 0.0
             for k in range(k_count):
-                e = resp[k] - top
+                e = resp[k, i] - top
                 e = math.exp(e) if e > _NEGLIGIBLE else 0.0
-                resp[k] = e
+                resp[k, i] = e
                 acc += e
             c = counts[i]
             total += (top + math.log(acc)) * c
             count_total += c
             scale = c / acc
-            x0 = x[i, 0]
-            x1 = x[i, 1]
-            x2 = x[i, 2]
             for k in range(k_count):
-                if resp[k] == 0.0:
-                    continue
-                r = resp[k] * scale
-                st = stats[k]
-                st[0] += r
-                st[1] += r * x0
-                st[2] += r * x1
-                st[3] += r * x2
-                st[4] += r * x0 * x0
-                st[5] += r * x0 * x1
-                st[6] += r * x0 * x2
-                st[7] += r * x1 * x1
-                st[8] += r * x1 * x2
-                st[9] += r * x2 * x2
+                if resp[k, i] != 0.0:
+                    resp[k, i] *= scale
         wsum = 0.0
         for k in range(k_count):
-            st = stats[k]
-            nk = st[0] + 1e-9
-            m0 = st[1] / nk
-            m1 = st[2] / nk
-            m2 = st[3] / nk
+            # sum r, sum r x (3), sum r x x' (upper triangle, 6)
+            s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = 0.0
+            r_k = resp[k]
+            for i in range(n):
+                r = r_k[i]
+                if r == 0.0:
+                    continue
+                x0 = x[i, 0]
+                x1 = x[i, 1]
+                x2 = x[i, 2]
+                s0 += r
+                s1 += r * x0
+                s2 += r * x1
+                s3 += r * x2
+                s4 += r * x0 * x0
+                s5 += r * x0 * x1
+                s6 += r * x0 * x2
+                s7 += r * x1 * x1
+                s8 += r * x1 * x2
+                s9 += r * x2 * x2
+            nk = s0 + 1e-9
+            m0 = s1 / nk
+            m1 = s2 / nk
+            m2 = s3 / nk
             means[k, 0] = m0
             means[k, 1] = m1
             means[k, 2] = m2
-            covs[k, 0, 0] = st[4] / nk - m0 * m0 + reg[0]
-            covs[k, 0, 1] = covs[k, 1, 0] = st[5] / nk - m0 * m1
-            covs[k, 0, 2] = covs[k, 2, 0] = st[6] / nk - m0 * m2
-            covs[k, 1, 1] = st[7] / nk - m1 * m1 + reg[1]
-            covs[k, 1, 2] = covs[k, 2, 1] = st[8] / nk - m1 * m2
-            covs[k, 2, 2] = st[9] / nk - m2 * m2 + reg[2]
+            covs[k, 0, 0] = s4 / nk - m0 * m0 + reg[0]
+            covs[k, 0, 1] = covs[k, 1, 0] = s5 / nk - m0 * m1
+            covs[k, 0, 2] = covs[k, 2, 0] = s6 / nk - m0 * m2
+            covs[k, 1, 1] = s7 / nk - m1 * m1 + reg[1]
+            covs[k, 1, 2] = covs[k, 2, 1] = s8 / nk - m1 * m2
+            covs[k, 2, 2] = s9 / nk - m2 * m2 + reg[2]
             weights[k] = max(nk / count_total, 1e-4)
             wsum += weights[k]
         for k in range(k_count):
@@ -373,8 +416,8 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
     inv_var = np.empty(k_count)
     for k in range(k_count):
         inv_var[k] = 1.0 / covs[k, 2, 2]
-    xs = np.empty((n, 3))
-    scores = np.empty(k_count)
+    xs = np.empty((3, n))              # corrected features, one row per feature
+    scores = np.empty((k_count, n))
     weight = np.empty(n)
     target = np.empty(n)
     wr = np.empty(n)
@@ -396,16 +439,20 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
             shift = 0.0
             for t in range(t_count):
                 shift += design[i, t] * coef[t]
-            xs[i, 0] = feat[i, 0]
-            xs[i, 1] = feat[i, 1]
-            xs[i, 2] = feat[i, 2] - shift
+            xs[0, i] = feat[i, 0]
+            xs[1, i] = feat[i, 1]
+            xs[2, i] = feat[i, 2] - shift
+        _all_scores(xs, means, precisions, log_norms, scores)
         for i in range(n):
-            top = _component_scores(xs, i, means, precisions, log_norms, scores)
+            top = -1e300
+            for k in range(k_count):
+                if scores[k, i] > top:
+                    top = scores[k, i]
             acc = 0.0
             wi = 0.0
             mi = 0.0
             for k in range(k_count):
-                e = scores[k] - top
+                e = scores[k, i] - top
                 if e > _NEGLIGIBLE:
                     e = math.exp(e)
                     acc += e

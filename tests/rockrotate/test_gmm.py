@@ -73,6 +73,69 @@ def test_kernels_equal_their_python_versions(rng):
     assert outs[0][2].sum() == pytest.approx(1.0)
 
 
+def _em_point_by_point(x, counts, means, covs, weights, reg, n_iter):
+    """EM one point at a time (each point's scores, responsibilities and sums in turn): the
+    reference of gmm_em's component-major loops."""
+    k_count = means.shape[0]
+    resp, prec, norms = np.empty(k_count), np.empty((k_count, 3, 3)), np.empty(k_count)
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+    for _ in range(n_iter):
+        gmm._normalise(covs, weights, prec, norms)
+        stats = np.zeros((k_count, 10))
+        count_total = 0.0
+        for i in range(x.shape[0]):
+            top = gmm._component_scores(x, i, means, prec, norms, resp)
+            acc = 0.0
+            for k in range(k_count):
+                e = resp[k] - top
+                resp[k] = math.exp(e) if e > gmm._NEGLIGIBLE else 0.0
+                acc += resp[k]
+            count_total += counts[i]
+            scale = counts[i] / acc
+            for k in range(k_count):
+                if resp[k] != 0.0:
+                    r = resp[k] * scale
+                    stats[k, 0] += r
+                    for a in range(3):
+                        stats[k, 1 + a] += r * x[i, a]
+                    for p in range(6):
+                        stats[k, 4 + p] += r * x[i, pairs[p][0]] * x[i, pairs[p][1]]
+        total = 0.0
+        for k in range(k_count):
+            nk = stats[k, 0] + 1e-9
+            for a in range(3):
+                means[k, a] = stats[k, 1 + a] / nk
+            for p in range(6):
+                a, b = pairs[p]
+                covs[k, a, b] = stats[k, 4 + p] / nk - means[k, a] * means[k, b]
+                covs[k, b, a] = covs[k, a, b]
+            for a in range(3):
+                covs[k, a, a] += reg[a]
+            weights[k] = max(nk / count_total, 1e-4)
+            total += weights[k]
+        for k in range(k_count):
+            weights[k] /= total
+
+
+def test_em_by_components_is_em_point_by_point_to_the_bit(rng):
+    # gmm_em scores all points per component (a loop that vectorises), then sums per
+    # component in point order: the same operations as one point at a time
+    from numba import njit
+
+    reference = njit(_em_point_by_point)
+    x, _, _ = _two_clouds(rng, 300)
+    x = np.r_[x, x[:40] + 5.0]                  # a far cloud: responsibilities dropped
+    counts = rng.integers(1, 5, len(x)).astype(float)
+    start = (np.array([[1.0, 0.5, -2.0], [-0.5, -1.0, -0.5], [5.0, 5.0, 5.0]]),
+             np.stack([np.eye(3) * 0.3] * 3), np.full(3, 1 / 3))
+    got = tuple(v.copy() for v in start)
+    want = tuple(v.copy() for v in start)
+    assert gmm.gmm_em(x, counts, *got, REG, 7, 0.0) == 7
+    reference(x, counts, *want, REG, 7)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_kmeans_draws_follow_numpys_choice_rule(rng):
     # segment's start must stay the k-means++ of numpy's Generator.choice (reproducible
     # models across the Python -> Numba move): the first index whose cumulative share > u
