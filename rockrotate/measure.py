@@ -423,21 +423,17 @@ def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
 def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1,
                         serial: bool = False) -> list:
     """The size-check windows' (labels, brightness), each classified on its own (``serial``:
-    each on one thread, the windows on the free threads: another thread runs a kernel)."""
+    on the calling thread alone)."""
     tube = prep.tube
-
-    def classified(window):
-        start, width = window
+    windows = []
+    for start, width in _size_windows(tube, widen):
         sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
         _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
                                            brightness=True, order=prep.order, serial=serial)
-        return lab, w
-
-    windows = _size_windows(tube, widen)
-    # the parallel kernel must not run on two threads at once: in turn without ``serial``
-    return shared_map(classified, windows) if serial else [classified(w) for w in windows]
+        windows.append((lab, w))
+    return windows
 
 
 def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False

@@ -31,7 +31,6 @@ from numpy.typing import NDArray
 
 from .errors import RockrotateError
 from .kernels import profile_crossing, segment_levels, segment_std, strided_grey
-from .threads import shared_map
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -517,9 +516,10 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         "right": (corners[1], across, along, big_h, 3),
     }
     offsets, slopes = {}, []
-    # the sides on the free threads (OpenCV and the kernels release the GIL), in order
-    found = shared_map(lambda side: _side_hits(rgb, *side, search_px), sides.values())
-    for (key, (_, _, _, length, _)), hits in zip(sides.items(), found):
+    # one side after another (on two threads OpenCV's remap threads and ours crowd the two
+    # cores: slower, session 6)
+    for key, (start, direction, normal, length, n_seg) in sides.items():
+        hits = _side_hits(rgb, start, direction, normal, length, n_seg, search_px)
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue

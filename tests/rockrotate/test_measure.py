@@ -302,23 +302,6 @@ def test_clipped_pixels_take_the_bead_that_encloses_them(paint, case, share):
         assert (labels[clipped] == 0).mean() >= share
 
 
-def test_size_check_windows_on_threads_equal_those_in_turn(painted):
-    # with a count running ahead the windows are classified on the free threads (serial
-    # kernels), otherwise in turn (the parallel kernel): the same labels and brightness
-    from rockrotate.measure import _classified_windows, _prepare
-    from rockrotate.segment import fit_samples
-
-    prep = _prepare(painted.image, roi=None, scale=1.0)
-    model = fit_samples([prep.sample], seed=0)
-    in_turn = _classified_windows(model, prep, 1)
-    threaded = _classified_windows(model, prep, 1, serial=True)
-    assert len(in_turn) == len(threaded) == 3
-    for (lab_a, w_a), (lab_b, w_b) in zip(in_turn, threaded):
-        assert np.any(lab_a == 1) and np.any(lab_a == 2)
-        np.testing.assert_array_equal(lab_a, lab_b)
-        np.testing.assert_array_equal(w_a, w_b)
-
-
 def test_sample_leaves_out_clipped_pixels_and_points_outside_the_image(painted):
     # the colour fit's sample: a lattice point off the image or on a pixel with a clipped
     # channel is no sample; the others keep their lattice order and channel order
