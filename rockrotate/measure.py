@@ -202,16 +202,18 @@ def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sam
     col = np.floor(xy[:, 0]).astype(np.int64)
     row = np.floor(xy[:, 1]).astype(np.int64)
     inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
-    pix = rgb[row[inside], col[inside]]
-    if order == "bgr":
-        pix = pix[:, ::-1]
-    sat = np.iinfo(rgb.dtype).max
-    ok = (pix[:, 0] < sat) & (pix[:, 1] < sat) & (pix[:, 2] < sat)
-    pix = pix[ok]
+    if not inside.all():
+        rc, row, col = rc[inside], row[inside], col[inside]
+    pix = rgb[row, col]
+    # no channel clipped (a contiguous (N, 3) array: one reduction)
+    ok = pix.max(axis=1) < np.iinfo(rgb.dtype).max
+    if not ok.all():
+        pix, rc = pix[ok], rc[ok]
     if pix.shape[0] < 50:
         raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
                               f"({pix.shape[0]}) to fit a colour model")
-    rc = rc[inside][ok]
+    if order == "bgr":
+        pix = pix[:, ::-1]
     design = _design(np.stack([rc[:, 1] / n_cols - 0.5, rc[:, 0] / n_rows - 0.5], axis=1))
     return _Sample(feat=features(pix), design=design, coef=np.zeros(design.shape[1]))
 

@@ -300,3 +300,31 @@ def test_clipped_pixels_take_the_bead_that_encloses_them(paint, case, share):
         assert (labels[clipped] == painted.tube_labels[clipped]).mean() >= share
     else:
         assert (labels[clipped] == 0).mean() >= share
+
+
+def test_sample_leaves_out_clipped_pixels_and_points_outside_the_image(painted):
+    # the colour fit's sample: a lattice point off the image or on a pixel with a clipped
+    # channel is no sample; the others keep their lattice order and channel order
+    from rockrotate.measure import _draw_sample
+    from rockrotate.segment import features
+    from rockrotate.tube import TubeGeometry
+
+    rgb = painted.image.copy()
+    rgb[::7, ::5, 1] = 255
+    tube = TubeGeometry(origin_xy=(-60.0, -30.0), angle_deg=5.0, length_px=700,
+                        height_px=180)
+    got = _draw_sample(rgb, tube, "x")
+    bgr = _draw_sample(np.ascontiguousarray(rgb[..., ::-1]), tube, "x", order="bgr")
+    np.testing.assert_array_equal(got.feat, bgr.feat)
+    np.testing.assert_array_equal(got.design, bgr.design)
+    # the kept samples, independently: every lattice pixel inside and unclipped, in order
+    step = np.sqrt(180 * 700 / 8000)
+    ii, jj = np.meshgrid(np.arange(step / 2, 180, step), np.arange(step / 2, 700, step),
+                         indexing="ij")
+    xy = tube.tube_to_image(np.stack([ii.ravel(), jj.ravel()], axis=1))
+    col, row = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
+    inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
+    pix = rgb[row[inside], col[inside]]
+    pix = pix[(pix < 255).all(axis=1)]
+    assert 0 < len(pix) < inside.sum() < len(xy)
+    np.testing.assert_array_equal(got.feat, features(pix))
