@@ -863,21 +863,27 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
                     camera=None, progress=None) -> dict:
     """Both trials in the closed tube (DEM), photographed after every rock, into EXP.
 
-    Each trial starts from the same packing, runs :func:`twin.protocol.run_schedule` in C's
-    engine and, after each rock, renders the camera-facing wall into the DESIGN layout with
-    its label image (:class:`FolderWriter`) and checkpoints the run, so a killed run resumes
-    after its last photograph. truth.csv holds per photograph the label image's I_s and the
-    near-wall (label pixels) and bulk (bead volumes) small-bead fraction of every grid row;
-    verdict.json is rockrotate's verdict on the label-image series.
+    The random packing first settles in the level, unturned tube (:func:`_settled_fill`,
+    checkpointed as ``EXP/checkpoints/fill.npz``); its photograph from the unturned wall goes
+    to ``EXP/fill/`` with its label image, whose I_s is the mixed level that "segregated" asks
+    the control to rise above (``rockrotate.config.VerdictRules``). Each trial starts from
+    that settled fill, runs :func:`twin.protocol.run_schedule` in C's engine and, after each
+    rock, renders the camera-facing wall into the DESIGN layout with its label image
+    (:class:`FolderWriter`) and checkpoints the run, so a killed run resumes after its last
+    photograph. truth.csv holds per photograph the label image's I_s and the near-wall (label
+    pixels) and bulk (bead volumes) small-bead fraction of every grid row; verdict.json is
+    rockrotate's verdict on the label-image series with that mixed level (``mixed_level``)
+    and how the fill settled (``fill``).
 
     Returns the verdict dictionary.
     """
     from rockrotate.classify import classify_series
+    from rockrotate.config import VerdictRules
     from rockrotate.io.write import write_json
 
     from .config import Material, Tube
     from .engine import Simulation
-    from .protocol import TRIALS, ScheduleGravity, run_schedule
+    from .protocol import FACING_WALL_UNTURNED, TRIALS, ScheduleGravity, run_schedule
     from .render import Camera, render
     from .units import CM
 
@@ -893,6 +899,15 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     scene = _tube_scene(spec, tube, [bead, bead], tube_config.fill, spec.seed)
     writer = FolderWriter(out, spec)
     checkpoints = out / "checkpoints"
+    fill_state, fill_record = _settled_fill(scene, spec, tube_config, checkpoints)
+    filled = Simulation.load_checkpoint(fill_state,
+                                        gravity=ScheduleGravity(spec.protocol().gravity))
+    mobile = ~filled.frozen
+    mixed_level = writer.add_fill(render(
+        filled.positions[mobile], filled.radii[mobile], filled.species[mobile],
+        length=tube.length, side=tube.side, facing_wall=FACING_WALL_UNTURNED, camera=camera,
+        seed=camera.seed * 100003 - 1))
+    del filled
     extra: dict[tuple, dict] = {}
     for trial in TRIALS:
         protocol = spec.protocol(trial)
@@ -903,11 +918,7 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
             sim = Simulation.load_checkpoint(done[-1], gravity=gravity)
             first = int(done[-1].stem.rsplit("phase", 1)[1]) + 1
         else:
-            sim = Simulation(scene.positions, scene.radii, materials=scene.materials,
-                             box=scene.box, species=scene.species,
-                             integration=replace(scene.integration,
-                                                 threads=tube_config.threads),
-                             gravity=gravity)
+            sim = Simulation.load_checkpoint(fill_state, gravity=gravity)
             first = 0
         mass = float(np.sum(sim.state.mass[sim.state.inv_mass > 0]))
         for index in range(first, len(phases)):
@@ -934,9 +945,50 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
             if progress is not None:
                 progress(1)
     table = _truth_from_disk(writer, spec, checkpoints)
-    verdict = {**classify_series(table).to_dict(), "experiment": spec.experiment_metadata(),
+    verdict = {**classify_series(table, rules=VerdictRules(mixed_level=mixed_level)).to_dict(),
+               "experiment": spec.experiment_metadata(), "mixed_level": mixed_level,
+               "fill": fill_record,
                "source": "label images of the rendered photographs (tube rung)"}
     return write_finished(out, spec, table, verdict, toml)
+
+
+def _settled_fill(scene, spec: ExperimentSpec, tube_config: TubeConfig, checkpoints: Path):
+    """The packing settled in the level, unturned tube: (checkpoint path, settle record).
+
+    The beads of ``scene`` fall under gravity -z until the protocol's kinetic-energy
+    criterion holds (or its time cap ends the settle: ``settled`` False), as
+    :func:`twin.protocol.run_schedule` settles a rock. The state goes to
+    ``checkpoints/fill.npz`` and the record (``settled``, ``time`` [s],
+    ``kinetic_energy_per_mass`` [J kg^-1]) to ``checkpoints/fill.json``; both are reused when
+    present, so every trial, and every resumed run, starts from the same settled fill.
+    """
+    import json
+
+    from rockrotate.io.write import write_json
+
+    from .engine import Simulation
+    from .protocol import FACING_WALL_UNTURNED, Phase, ScheduleGravity, run_schedule
+
+    state, record_path = checkpoints / "fill.npz", checkpoints / "fill.json"
+    if state.is_file() and record_path.is_file():
+        return state, json.loads(record_path.read_text(encoding="utf-8"))
+    protocol = spec.protocol()
+    gravity = ScheduleGravity(protocol.gravity)
+    sim = Simulation(scene.positions, scene.radii, materials=scene.materials, box=scene.box,
+                     species=scene.species,
+                     integration=replace(scene.integration, threads=tube_config.threads),
+                     gravity=gravity)
+    level = Phase(kind="fill", rock=0, tilt_start=0.0, tilt_end=0.0, turn_start=0.0,
+                  turn_end=0.0, duration=0.0, settle=True, side=None, step=None,
+                  facing_wall=FACING_WALL_UNTURNED)
+    mass = float(np.sum(sim.state.mass[sim.state.inv_mass > 0]))
+    (run,) = run_schedule(sim, protocol, gravity, dt=sim.integration.dt, total_mass=mass,
+                          check_interval=tube_config.check_interval, phases=[level])
+    record = {"settled": run.settled, "time": run.end - run.start,
+              "kinetic_energy_per_mass": run.kinetic_energy_per_mass}
+    sim.save_checkpoint(state)
+    write_json(record_path, record)
+    return state, record
 
 
 def _truth_from_disk(writer: FolderWriter, spec: ExperimentSpec,
