@@ -6,7 +6,8 @@
   tube and mixture -- the model's per-photograph I_s and profiles, rockrotate's verdict on them,
   and optionally photographs of wall layers that follow the model's profiles.
 - :func:`tube_experiment`: the tube rung -- C's DEM engine in the closed tube, driven through
-  the protocol by :func:`twin.protocol.run_schedule`, photographed after every rock,
+  the protocol by :func:`twin.protocol.run_schedule` from its settled (optionally poured)
+  fill, which is photographed for the verdict's mixed level; photographed after every rock,
   checkpointed per photograph.
 - The periodic rung (a short periodic slice of the tube, the paper's own DEM) lives in
   :mod:`twin.periodic` and writes its folders with the same :class:`FolderWriter`.
@@ -779,6 +780,15 @@ def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: in
 # The tube rung: the closed tube in C's DEM engine, driven through the protocol
 
 
+#: Solid volume fraction of a settled bed of the mixture [-], for :attr:`TubeConfig.depth`.
+BED_SOLID_FRACTION = 0.6
+#: Pours before :func:`_poured_fill` gives up.
+MAX_POURS = 8
+#: Settled beads in contact overlap by up to this fraction of their radius when new beads
+#: are placed around them (:func:`_pour_beads`) [-].
+_CONTACT_OVERLAP = 0.05
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class TubeConfig:
     """DEM settings of the tube rung.
@@ -790,7 +800,13 @@ class TubeConfig:
     restitution : float
         Normal coefficient of restitution of the beads [-].
     fill : float
-        Fraction of the engine's packing sites the beads take, in (0, 1] (1:1 by volume).
+        Fraction of the engine's packing sites the beads take, in (0, 1] (1:1 by volume):
+        one packing of the whole tube, which settles to a bed about a tenth of the tube side
+        deep at 0.5 (the engine's cubic sites hold one bead each). Unused with ``depth``.
+    depth : float or None
+        Pour the fill instead (:func:`_poured_fill`): the beads whose solid volume fills
+        ``depth`` of the tube side at :data:`BED_SOLID_FRACTION`, at the spec's
+        concentration, in (0, 1); None: one packing of ``fill`` of the sites.
     threads : int
         Engine threads.
     check_interval : float
@@ -800,6 +816,7 @@ class TubeConfig:
     youngs_modulus: float = 3e7
     restitution: float = 0.5
     fill: float = 0.5
+    depth: float | None = None
     threads: int = 2
     check_interval: float = 0.02
 
@@ -807,6 +824,9 @@ class TubeConfig:
         _check("youngs_modulus", self.youngs_modulus, self.youngs_modulus > 0, "> 0 Pa")
         _check("restitution", self.restitution, 0 < self.restitution <= 1, "in (0, 1]")
         _check("fill", self.fill, 0 < self.fill <= 1, "in (0, 1]")
+        if self.depth is not None:
+            _check("depth", self.depth, isinstance(self.depth, (int, float))
+                   and 0 < self.depth < 1, "None or in (0, 1)")
         _check("threads", self.threads, isinstance(self.threads, int) and self.threads >= 1,
                "an integer >= 1")
         _check("check_interval", self.check_interval, self.check_interval > 0, "> 0 s")
@@ -953,29 +973,49 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
 
 
 def _settled_fill(scene, spec: ExperimentSpec, tube_config: TubeConfig, checkpoints: Path):
-    """The packing settled in the level, unturned tube: (checkpoint path, settle record).
+    """The fill settled in the level, unturned tube: (checkpoint path, settle record).
 
-    The beads of ``scene`` fall under gravity -z until the protocol's kinetic-energy
-    criterion holds (or its time cap ends the settle: ``settled`` False), as
+    ``scene``'s packing (or, with :attr:`TubeConfig.depth`, the poured fill of
+    :func:`_poured_fill`) falls under gravity -z until the protocol's kinetic-energy criterion
+    holds (or its time cap ends the settle: ``settled`` False), as
     :func:`twin.protocol.run_schedule` settles a rock. The state goes to
-    ``checkpoints/fill.npz`` and the record (``settled``, ``time`` [s],
-    ``kinetic_energy_per_mass`` [J kg^-1]) to ``checkpoints/fill.json``; both are reused when
-    present, so every trial, and every resumed run, starts from the same settled fill.
+    ``checkpoints/fill.npz`` and the record (``settled``, ``time`` [s] of settling,
+    ``kinetic_energy_per_mass`` [J kg^-1], ``pours``, ``beads``) to ``checkpoints/fill.json``;
+    both are reused when present, so every trial, and every resumed run, starts from the same
+    settled fill.
     """
     import json
 
     from rockrotate.io.write import write_json
 
-    from .engine import Simulation
-    from .protocol import FACING_WALL_UNTURNED, Phase, ScheduleGravity, run_schedule
-
     state, record_path = checkpoints / "fill.npz", checkpoints / "fill.json"
     if state.is_file() and record_path.is_file():
         return state, json.loads(record_path.read_text(encoding="utf-8"))
+    if tube_config.depth is None:
+        sim, run = _settle_level(scene, scene.positions, scene.radii, scene.species, spec,
+                                 tube_config)
+        runs = [run]
+    else:
+        sim, runs = _poured_fill(scene, spec, tube_config)
+    record = {"settled": runs[-1].settled, "time": sum(r.end - r.start for r in runs),
+              "kinetic_energy_per_mass": runs[-1].kinetic_energy_per_mass,
+              "pours": len(runs), "beads": int(sim.n)}
+    sim.save_checkpoint(state)
+    write_json(record_path, record)
+    return state, record
+
+
+def _settle_level(scene, positions, radii, species, spec: ExperimentSpec,
+                  tube_config: TubeConfig):
+    """The engine on these beads in ``scene``'s tube, run in the level, unturned tube until
+    the protocol's settle criterion holds: (Simulation, :class:`twin.protocol.PhaseRun`)."""
+    from .engine import Simulation
+    from .protocol import FACING_WALL_UNTURNED, Phase, ScheduleGravity, run_schedule
+
     protocol = spec.protocol()
     gravity = ScheduleGravity(protocol.gravity)
-    sim = Simulation(scene.positions, scene.radii, materials=scene.materials, box=scene.box,
-                     species=scene.species,
+    sim = Simulation(positions, radii, materials=scene.materials, box=scene.box,
+                     species=species,
                      integration=replace(scene.integration, threads=tube_config.threads),
                      gravity=gravity)
     level = Phase(kind="fill", rock=0, tilt_start=0.0, tilt_end=0.0, turn_start=0.0,
@@ -984,11 +1024,86 @@ def _settled_fill(scene, spec: ExperimentSpec, tube_config: TubeConfig, checkpoi
     mass = float(np.sum(sim.state.mass[sim.state.inv_mass > 0]))
     (run,) = run_schedule(sim, protocol, gravity, dt=sim.integration.dt, total_mass=mass,
                           check_interval=tube_config.check_interval, phases=[level])
-    record = {"settled": run.settled, "time": run.end - run.start,
-              "kinetic_energy_per_mass": run.kinetic_energy_per_mass}
-    sim.save_checkpoint(state)
-    write_json(record_path, record)
-    return state, record
+    return sim, run
+
+
+def _poured_fill(scene, spec: ExperimentSpec, tube_config: TubeConfig):
+    """Pour the fill of :attr:`TubeConfig.depth` into the level tube: (Simulation, settles).
+
+    The bead counts are those whose solid volume fills ``depth`` of the tube side at
+    :data:`BED_SOLID_FRACTION` at the spec's concentration
+    (:func:`twin.periodic.bead_counts`). Each pour places as many of the beads still to pour
+    as fit, in the same proportion of both species (so every pour is the 1:1 mixture), by
+    random sequential addition in the tube around the beads already settled
+    (:func:`_pour_beads`), and settles them (:func:`_settle_level`). Seeded by the spec.
+    Raises SimulationError if :data:`MAX_POURS` pours do not take them all.
+    """
+    from .periodic import bead_counts
+    from .units import MM
+
+    box = scene.box
+    lo, hi = np.array(box.lo, float), np.array(box.hi, float)
+    volume = BED_SOLID_FRACTION * tube_config.depth * np.prod(hi - lo)
+    counts = np.array(bead_counts(small_diameter=spec.small_mm * MM,
+                                  large_diameter=spec.large_mm * MM,
+                                  concentration=spec.concentration, volume=volume))
+    radii_of = np.array([0.5 * spec.small_mm * MM, 0.5 * spec.large_mm * MM])
+    rng = np.random.default_rng(spec.seed)
+    positions, species = np.zeros((0, 3)), np.zeros(0, np.int64)
+    left, runs = counts.copy(), []
+    while left.sum() > 0:
+        if len(runs) == MAX_POURS:
+            raise SimulationError(
+                f"tube_rung.depth = {tube_config.depth:g}: {int(left.sum())} beads of "
+                f"{int(counts.sum())} still to pour after {MAX_POURS} pours; lower depth")
+        x, s = _pour_beads(positions, radii_of[species], left, radii_of, lo, hi, rng)
+        positions, species = np.concatenate([positions, x]), np.concatenate([species, s])
+        left -= np.bincount(s, minlength=2)
+        sim, run = _settle_level(scene, positions, radii_of[species], species, spec,
+                                 tube_config)
+        runs.append(run)
+        positions, species = sim.positions, sim.species
+    return sim, runs
+
+
+def _pour_beads(bed, bed_radii, left, radii_of, lo, hi, rng, attempts_per_bead: int = 40):
+    """One pour: new beads placed at random in the box ``[lo, hi]`` around the settled
+    ``bed`` (centres [m], radii [m]), none overlapping the bed, each other or the walls.
+
+    Random sequential addition (large beads tried first); of the beads that fit, the same
+    fraction of each species' ``left`` count is kept. Returns (centres (K, 3) [m], species
+    (K,) int64), species 0 small, 1 large.
+    """
+    tries = attempts_per_bead * left
+    species = np.repeat(np.array([1, 0]), [tries[1], tries[0]])
+    centres = lo + rng.random((species.size, 3)) * (hi - lo)
+    # The bed's beads, shrunk by their contact overlaps, are accepted first; the new beads,
+    # grown by the largest such shrink, clear them (and each other) at their full radii.
+    margin = _CONTACT_OVERLAP * radii_of.max()
+    all_centres = np.concatenate([bed, centres])
+    all_radii = np.concatenate([(1.0 - _CONTACT_OVERLAP) * bed_radii,
+                                radii_of[species] + margin])
+    cell = 2.0 * float(all_radii.max())
+    grid = np.maximum(1, np.floor((hi - lo) / cell)).astype(np.int64)
+    cell = float(np.max((hi - lo) / grid))
+    capacity = int(math.ceil(1.5 * (cell / all_radii.min()) ** 3)) + 4
+    heads = np.full((int(np.prod(grid)), capacity), -1, dtype=np.int64)
+    accepted = np.zeros(all_radii.size, dtype=bool)
+    if _rsa(all_centres, all_radii, lo, hi, cell, grid, capacity, heads, accepted) < 0:
+        raise SimulationError("tube pour: a cell overflowed; this is a bug")
+    if not accepted[:len(bed)].all():
+        raise SimulationError(f"tube pour: the settled bed overlaps itself or a wall by more "
+                              f"than {_CONTACT_OVERLAP:g} of a radius; raise youngs_modulus "
+                              "or lower depth")
+    new = accepted[len(bed):]
+    fits = np.array([np.count_nonzero(new & (species == k)) for k in (0, 1)])
+    fraction = min(1.0, float(np.min(fits[left > 0] / left[left > 0])))
+    keep = np.floor(fraction * left + 1e-9).astype(np.int64)
+    if keep.sum() == 0:
+        keep = np.minimum(fits, left)
+    chosen = np.concatenate([np.flatnonzero(new & (species == k))[:keep[k]] for k in (0, 1)])
+    chosen = rng.permutation(chosen)  # no large-first order in the engine's input
+    return centres[chosen], species[chosen].astype(np.int64)
 
 
 def _truth_from_disk(writer: FolderWriter, spec: ExperimentSpec,

@@ -97,3 +97,81 @@ def test_resume_after_a_kill_gives_identical_files(tiny_run, tmp_path):
     fresh = tmp_path / "fresh"
     tube_experiment(SPEC, fresh, tube_config=CONFIG)
     assert _files(fresh) == before
+
+
+def test_a_pour_clears_the_bed_walls_and_itself_and_keeps_the_mixture():
+    from twin.experiments import _CONTACT_OVERLAP, _pour_beads
+
+    rng = np.random.default_rng(4)
+    lo, hi = np.array([0.0, -0.005, -0.005]), np.array([0.03, 0.005, 0.005])
+    radii_of = np.array([1.0e-3, 1.5e-3])
+    # A bed of large beads on the floor, neighbours overlapping as settled contacts do.
+    x = np.arange(1.5e-3, 0.03 - 1.5e-3, 2.9e-3)
+    bed = np.stack([x, np.zeros_like(x), np.full_like(x, -0.005 + 1.5e-3)], axis=1)
+    bed_radii = np.full(len(x), 1.5e-3)
+    left = np.array([400, 100])  # more than fit: the pour keeps a fraction of each
+    centres, species = _pour_beads(bed, bed_radii, left, radii_of, lo, hi, rng)
+    counts = np.bincount(species, minlength=2)
+    assert 0 < counts[1] < 100 and counts[0] < 400
+    # The same fraction of each species (1:1 by volume stays 1:1), to one bead.
+    assert abs(counts[0] / 400 - counts[1] / 100) <= 1 / 100
+    r = radii_of[species]
+    assert np.all(centres - r[:, None] >= lo) and np.all(centres + r[:, None] <= hi)
+    gap = np.linalg.norm(centres[:, None] - centres[None], axis=2) - (r[:, None] + r[None])
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() >= 0.0
+    to_bed = np.linalg.norm(centres[:, None] - bed[None], axis=2) - (r[:, None] + bed_radii)
+    assert to_bed.min() >= 0.0  # at full radii, though bed neighbours overlap by 0.1 mm
+    assert 2 * 1.5e-3 - 2.9e-3 < _CONTACT_OVERLAP * 2 * 1.5e-3
+
+
+def test_tube_config_depth_is_validated():
+    from twin.errors import SimulationError
+
+    assert TubeConfig(depth=0.6).depth == 0.6
+    for bad in (0.0, 1.0, float("nan"), -0.2):
+        with pytest.raises(SimulationError, match=r"^depth must be None or in \(0, 1\)"):
+            TubeConfig(depth=bad)
+
+
+@pytest.mark.slow
+def test_a_poured_fill_is_deep_mixed_and_rockrotate_measures_it(tmp_path):
+    # 60 % of the side poured (167 beads in 5 pours): the bed covers half the wall, so
+    # rockrotate finds the tube and measures the fill (on a one-packing fill of a 10 cm tube,
+    # a tenth of the wall, it finds no bead-filled tube). At 2 mm beads of 10 px its I_s is
+    # 0.31 against the label image's 0.39: the closed loop's 0.02 needs more pixels a bead.
+    from rockrotate.config import AnalysisConfig
+    from rockrotate.pipeline import analyze_experiment
+    from twin.engine import Simulation
+
+    config = TubeConfig(youngs_modulus=1e6, depth=0.6, threads=1)
+    exp = tmp_path / "exp"
+    verdict = tube_experiment(SPEC, exp, tube_config=config)
+    assert verdict["fill"]["settled"] is True and verdict["fill"]["pours"] >= 2
+    settled = Simulation.load_checkpoint(exp / "checkpoints" / "fill.npz",
+                                         gravity=np.array([0.0, 0.0, -9.80665]))
+    volume = settled.radii ** 3
+    small = volume[settled.species == 0].sum() / volume.sum()
+    assert small == pytest.approx(0.5, abs=(1.5 / 2) ** 3 / settled.n)  # 1:1 to a bead
+    side = SPEC.height_cm * 1e-2
+    top = (settled.positions[:, 2] + settled.radii).max() + 0.5 * side
+    assert top > 0.6 * side
+    labels = cv2.imread(str(exp / "truth" / "labels" / "fill" / "fill.png"),
+                        cv2.IMREAD_UNCHANGED)
+    # A bed at least 0.6 of the side deep, its beads covering at least 60 % of the wall
+    # there (a square layer of spheres against a plane covers pi/4).
+    assert np.count_nonzero(labels) > 0.6 * 0.6 * labels.size
+    result = analyze_experiment(exp, AnalysisConfig(progress=False, workers=1))
+    assert result.fill["errors"] == [] and 0.0 < result.fill["mixed_level"] < 1.0
+    assert result.measurements["error"].isna().all()
+
+
+def test_depth_flag_is_the_tube_rungs_only(tmp_path, capsys):
+    from twin.cli import main
+
+    code = main(["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
+                 "--fidelity", "periodic", "--depth", "0.5", "--out", str(tmp_path / "a")])
+    errors = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert code != 0 and len(errors) == 1
+    assert "--depth 0.5: only the tube rung pours its fill" in errors[0]
+    assert not (tmp_path / "a").exists()

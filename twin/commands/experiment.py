@@ -47,6 +47,10 @@ def add_parser(subparsers):
     parser.add_argument("--fill", type=float, default=None,
                         help="tube rung: fraction of the packing sites filled (0.5); periodic "
                         "rung: settled bed depth over the tube side (0.8)")
+    parser.add_argument("--depth", type=float, default=None,
+                        help="tube rung: pour the fill in layers until its beads fill this "
+                        "fraction of the tube side at solid fraction 0.6, in (0, 1) (default: "
+                        "one packing of --fill of the sites, a bed about 0.1 of the side deep)")
     parser.add_argument("--threads", type=int, default=None,
                         help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
@@ -66,6 +70,11 @@ def run(args) -> int:
     from ..units import CM
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
+    if args.depth is not None and args.fidelity != "tube":
+        from ..errors import SimulationError
+
+        raise SimulationError(f"--depth {args.depth:g}: only the tube rung pours its fill "
+                              f"(--fidelity tube), not the {args.fidelity} rung")
     require_rock_angle(args.fidelity, args.rock_deg)
     rocks = args.rocks if args.rocks is not None else (
         CONTINUUM_ROCKS if args.fidelity == "continuum" else 12)
@@ -89,7 +98,7 @@ def run(args) -> int:
             config = TubeConfig(youngs_modulus=youngs_mpa * 1e6,
                                 restitution=args.restitution,
                                 fill=0.5 if args.fill is None else args.fill,
-                                threads=args.threads or 2)
+                                depth=args.depth, threads=args.threads or 2)
             verdict = tube_experiment(spec, args.out, tube_config=config, camera=camera,
                                       progress=progress)
         elif args.fidelity == "periodic":
