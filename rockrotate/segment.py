@@ -1082,8 +1082,13 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
                                    shade_floor=floors, cores=cores, dark_floor=dark)
 
 
+CALIBRATION_RESTARTS = 5     # mixture fits of a calibration, from consecutive seeds [-]
+CONSENSUS_GRID = (8, 40)     # cells (rows, columns) the fits' bead counts are compared in
+CONSENSUS_PITCH = 2          # counting lattice of that comparison [px]
+
+
 def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,
-              seed: int = 0) -> ColourModel:
+              seed: int = 0, restarts: int = CALIBRATION_RESTARTS) -> ColourModel:
     """Fit one colour model to one or several photographs (e.g. a whole time series).
 
     Parameters
@@ -1098,7 +1103,10 @@ def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,
     scale : float
         Analyse the images resized by this factor, in (0, 1].
     seed : int
-        Seed of the mixture initialisation.
+        Seed of the first mixture initialisation (restart ``i`` uses ``seed + i``).
+    restarts : int
+        Mixture fits from different initialisations; the most typical one is kept
+        (:func:`calibrate_prepared`).
 
     Returns
     -------
@@ -1111,14 +1119,78 @@ def calibrate(images: Sequence, *, colors=None, roi=None, scale: float = 1.0,
     if len(images) == 0:
         raise RockrotateError("calibrate needs at least one image")
     prepared = [_prepare(img, roi=roi, scale=scale) for img in images]
-    return calibrate_prepared(prepared, colors=colors, seed=seed)
+    return calibrate_prepared(prepared, colors=colors, seed=seed, restarts=restarts)
 
 
-def calibrate_prepared(prepared, *, colors=None, seed: int = 0) -> ColourModel:
-    """:func:`calibrate` on images already loaded and located (``measure._prepare``)."""
+def calibrate_prepared(prepared, *, colors=None, seed: int = 0,
+                       restarts: int = CALIBRATION_RESTARTS) -> ColourModel:
+    """:func:`calibrate` on images already loaded and located (``measure._prepare``).
+
+    The mixture fit is a local optimum of a non-convex likelihood, and the labelling rules
+    that follow it are discrete: from some initialisations a dark cluster (voids chained with
+    the shadowed layer behind) outweighs a bead colour's lit faces and is taken for that
+    colour, which then counts 10-15 % too many pixels (the twin's periodic closed loop: 1 fit
+    in 3). The likelihood does not tell such a fit apart (it is often higher), so the mixture
+    is fitted ``restarts`` times from seeds ``seed, seed + 1, ...`` and the medoid is kept:
+    the fit whose per-cell bead counts on the sampled images (:func:`_consensus_counts`)
+    differ least in total from the other fits' (a fit that only a minority of restarts
+    reaches is never the medoid of a majority that agree). The sampled images' fields are
+    refitted per fit, as a measurement refits them; ``prepared`` is not modified.
+    """
     from .measure import _size_ab
 
-    model = fit_samples([p.sample for p in prepared], colors=colors, seed=seed)
+    if restarts < 1:
+        raise RockrotateError(f"calibrate: restarts must be >= 1, got {restarts!r}")
+    models, first_error = [], None
+    for i in range(restarts):
+        samples = [_Sample(feat=p.sample.feat, design=p.sample.design,
+                           coef=np.zeros_like(p.sample.coef)) for p in prepared]
+        try:
+            models.append(fit_samples(samples, colors=colors, seed=seed + i))
+        except (RockrotateError, ArithmeticError, np.linalg.LinAlgError) as error:
+            first_error = first_error or error   # an initialisation that lost the fit
+    if not models:
+        raise first_error
+    model = models[_medoid(models, prepared, pinned=colors is not None)]
     if colors is None:
         model = _size_ab(model, prepared)
     return model
+
+
+def _consensus_counts(model: ColourModel, prepared) -> list[NDArray]:
+    """Bead pixels (2, rows, cols) of colour 1 and 2 per ``CONSENSUS_GRID`` cell of each
+    prepared image, classified as a measurement does (its own field, the kernel's rules)."""
+    from .measure import classify_tube_frame
+
+    out = []
+    for p in prepared:
+        grid = (min(CONSENSUS_GRID[0], p.tube.height_px), min(CONSENSUS_GRID[1], p.tube.length_px))
+        a, b, _ = classify_tube_frame(p.rgb, p.tube, model, fit_field(model, p.sample),
+                                      grid=grid, order=p.order, pitch=CONSENSUS_PITCH)
+        out.append(np.stack([a, b]).astype(np.float64))
+    return out
+
+
+def _medoid(models: list[ColourModel], prepared, *, pinned: bool) -> int:
+    """Index of the model whose cell counts (:func:`_consensus_counts`) differ least in total
+    from the others': per image the L1 difference of the counts over the image's mean bead
+    pixels, averaged over the images; colours 1 and 2 compared either way round unless
+    ``pinned`` (before the size check a fit's colour numbering is arbitrary). Ties: the
+    first."""
+    if len(models) == 1:
+        return 0
+    counts = [_consensus_counts(m, prepared) for m in models]
+    scale = np.array([max(np.mean([c[i].sum() for c in counts]), 1.0)
+                      for i in range(len(prepared))])
+
+    def distance(c1, c2, swap):
+        return float(np.mean([np.abs(x - (y[::-1] if swap else y)).sum() / s
+                              for x, y, s in zip(c1, c2, scale)]))
+
+    n = len(models)
+    d = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            d[i, j] = d[j, i] = min(distance(counts[i], counts[j], False),
+                                    np.inf if pinned else distance(counts[i], counts[j], True))
+    return int(np.argmin(d.sum(axis=1)))

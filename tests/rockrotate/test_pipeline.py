@@ -7,6 +7,7 @@ checks measure more images and are marked slow.
 import json
 import shutil
 
+import numpy as np
 import pandas as pd
 import pytest
 from _rr_painted import SAMPLE, paint
@@ -142,3 +143,51 @@ def test_batch_on_a_dask_local_cluster(painted, tmp_path, capsys):
     summary = pd.read_csv(out / "summary.csv")
     assert list(summary["verdict"]) == ["segregated"]
     assert (out / "exp-segregated-analysis" / "report.html").exists()
+
+
+@pytest.fixture(scope="module")
+def twin_folder(tmp_path_factory):
+    """A twin experiment of four photographs (one per series: a mixed bed, small beads at the
+    bottom, a gradient, small beads at the left end; the periodic runs' camera: noise 2, JPEG
+    92) and their exact I_s. One mixture fit from seed 0 of these four takes the shadowed
+    layer of red beads behind for a dark bead colour (I_s up to 0.18 off); 2 of 8 seeds do."""
+    import cv2
+    from test_twin_photographs import LENGTH, PATTERNS, SIDE, _packing
+
+    from rockrotate.grid import cell_counts
+    from rockrotate.mixing import intensity_of_segregation
+    from twin.render import Camera, render
+
+    folder = tmp_path_factory.mktemp("twin") / "exp-twin"
+    camera = Camera(px_per_mm=5.0, margin_px=40, noise_sigma=2.0, jpeg_quality=92)
+    series = [("control", "left"), ("control", "right"), ("rock_rotate", "left"),
+              ("rock_rotate", "right")]
+    truth = {}
+    for i, ((trial, side), phi) in enumerate(zip(series, PATTERNS.values())):
+        pos, rad, species = _packing(np.random.default_rng(2000 + 10 * i), phi)
+        photo = render(pos, rad, species, length=LENGTH, side=SIDE, facing_wall=-1,
+                       camera=camera, seed=0)
+        (folder / trial / side).mkdir(parents=True)
+        cv2.imwrite(str(folder / trial / side / "IMG_000.png"), photo.image[..., ::-1])
+        truth[(trial, side)] = intensity_of_segregation(*cell_counts(photo.labels, (4, 20)))
+    return folder, truth
+
+
+def test_calibration_is_the_typical_fit_of_several_initialisations(twin_folder):
+    # Each photograph within the issue's 0.02 of its exact I_s, through the experiment-wide
+    # calibration; and so whatever the seed (restarts from seeds 0-4, 1-5, 2-6 all pass).
+    from rockrotate.measure import measure_image
+    from rockrotate.segment import calibrate
+
+    folder, truth = twin_folder
+    result = analyze_experiment(folder, AnalysisConfig(**FAST))
+    errors = {(r.trial, r.side): abs(r.intensity_of_segregation - truth[(r.trial, r.side)])
+              for r in result.measurements.itertuples()}
+    assert len(errors) == 4 and max(errors.values()) <= 0.02, errors
+    paths = sorted(folder.glob("*/*/IMG_000.png"))
+    exact = [truth[(p.parent.parent.name, p.parent.name)] for p in paths]
+    for seed in (1, 2):
+        model = calibrate([str(p) for p in paths], seed=seed)
+        worst = max(abs(measure_image(str(p), calibration=model).intensity_of_segregation - t)
+                    for p, t in zip(paths, exact))
+        assert worst <= 0.02, (seed, worst)
