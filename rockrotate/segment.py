@@ -1129,31 +1129,35 @@ def calibrate_prepared(prepared, *, colors=None, seed: int = 0,
     The mixture fit is a local optimum of a non-convex likelihood, and the labelling rules
     that follow it are discrete: from some initialisations a dark cluster (voids chained with
     the shadowed layer behind) outweighs a bead colour's lit faces and is taken for that
-    colour, which then counts 10-15 % too many pixels (the twin's periodic closed loop: 1 fit
-    in 3). The likelihood does not tell such a fit apart (it is often higher), so the mixture
+    colour, which then counts 10-15 % too many pixels (the twin's periodic closed loop: 2 to 5
+    fits in 8). The likelihood does not tell such a fit apart (it is often higher), so the mixture
     is fitted ``restarts`` times from seeds ``seed, seed + 1, ...`` and the medoid is kept:
     the fit whose per-cell bead counts on the sampled images (:func:`_consensus_counts`)
     differ least in total from the other fits' (a fit that only a minority of restarts
     reaches is never the medoid of a majority that agree). The sampled images' fields are
     refitted per fit, as a measurement refits them; ``prepared`` is not modified.
     """
+    from dataclasses import replace
+
     from .measure import _size_ab
 
     if restarts < 1:
         raise RockrotateError(f"calibrate: restarts must be >= 1, got {restarts!r}")
-    models, first_error = [], None
+    fits, first_error = [], None
     for i in range(restarts):
         samples = [_Sample(feat=p.sample.feat, design=p.sample.design,
                            coef=np.zeros_like(p.sample.coef)) for p in prepared]
         try:
-            models.append(fit_samples(samples, colors=colors, seed=seed + i))
+            fits.append((fit_samples(samples, colors=colors, seed=seed + i), samples))
         except (RockrotateError, ArithmeticError, np.linalg.LinAlgError) as error:
             first_error = first_error or error   # an initialisation that lost the fit
-    if not models:
+    if not fits:
         raise first_error
-    model = models[_medoid(models, prepared, pinned=colors is not None)]
+    model, samples = fits[_medoid([m for m, _ in fits], prepared, pinned=colors is not None)]
     if colors is None:
-        model = _size_ab(model, prepared)
+        # the size check classifies its windows under each image's field from this fit
+        model = _size_ab(model, [replace(p, sample=s)
+                                 for p, s in zip(prepared, samples)])
     return model
 
 
