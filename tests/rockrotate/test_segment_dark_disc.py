@@ -109,6 +109,19 @@ def test_a_dark_colour_of_another_hue_gets_the_rule_and_two_bright_hues_do_not(p
         assert bool(np.any(lut > 2)) == dark            # flagged bins only with a dark colour
 
 
+
+def _mixture_sample(rows, n=4000):
+    """Means, diagonal covariances, normalised weights of ``rows`` (weight, mean, sd) and
+    ``n`` points drawn from that mixture (seeded)."""
+    weights = np.array([r[0] for r in rows])
+    means = np.array([r[1] for r in rows], dtype=float)
+    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(weights), size=n, p=weights / weights.sum())
+    sd = np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
+    x = means[pick] + rng.standard_normal((n, 3)) * sd[pick]
+    return means, covs, weights / weights.sum(), x
+
 def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
     # The mixture fitted to a twin.render black-and-white photograph (small black beads at
     # the bottom, packing seed 1001): void (0), voids and the dim layer behind, faintly
@@ -126,14 +139,8 @@ def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
             (0.034, (0.0, 0.0, -2.888), (*s, 0.730)),
             (0.083, (0.0, 0.0, -1.067), (*s, 0.431)),
             (0.138, (0.0, 0.0, -0.389), (*s, 0.197))]
-    weights = np.array([r[0] for r in rows])
-    means = np.array([r[1] for r in rows], dtype=float)
-    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
-    rng = np.random.default_rng(0)
-    pick = rng.choice(len(weights), size=4000, p=weights / weights.sum())
-    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
-                                                                           axis2=2))[pick]
-    classes, _, _, _, _, dark = _label_components(means, covs, weights / weights.sum(), None, x)
+    means, covs, weights, x = _mixture_sample(rows)
+    classes, _, _, _, _, dark = _label_components(means, covs, weights, None, x)
     assert classes[4] == classes[5] != 0 and classes[2] not in (0, classes[5])
     assert classes[0] == 0
     # black's core is its lit face (2), not the as heavy dim component (1)
@@ -226,14 +233,8 @@ def test_black_and_white_rendered_white_rims_are_white_and_black_has_no_deep_flo
             (0.046, (0.0, 0.0, -1.591), (*s, 0.553)),
             (0.096, (0.0, 0.0, -0.825), (*s, 0.321)),
             (0.140, (0.0, 0.0, -0.336), (*s, 0.172))]
-    weights = np.array([r[0] for r in rows])
-    means = np.array([r[1] for r in rows], dtype=float)
-    covs = np.array([np.diag(np.square(r[2])) for r in rows], dtype=float)
-    rng = np.random.default_rng(0)
-    pick = rng.choice(len(weights), size=4000, p=weights / weights.sum())
-    x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
-                                                                           axis2=2))[pick]
-    classes, _, _, _, _, dark = _label_components(means, covs, weights / weights.sum(), None, x)
+    means, covs, weights, x = _mixture_sample(rows)
+    classes, _, _, _, _, dark = _label_components(means, covs, weights, None, x)
     assert classes[3] == classes[4] == classes[5] != 0
     assert classes[2] not in (0, classes[5]) and classes[0] == classes[1] == 0
     assert dark is not None and dark[0] == classes[2]
