@@ -834,9 +834,9 @@ def _label_components(means, covs, weights, colors, x=None):
     or more), the brightest
     one's heaviest component, and the brightest of those unlike it (another hue, or the same
     hue at least ``SHADOW_GAP[0]`` brighter or darker) within ``RIVAL_SHARE`` of it and of the
-    heaviest of them, are the cores of the two bead colours, unless the second is the first's
-    own shadow (same hue, darker by a shadow's gap, much lighter in weight): then the beads
-    have one colour.
+    heaviest lit one of them, are the cores of the two bead colours, unless the second is the
+    first's own shadow (same hue, darker by a shadow's gap, much lighter in weight): then the
+    beads have one colour.
 
     Every other component joins a core only when it is that colour's own shading or
     highlight: its chromaticity is the core's (and nearer to it than to the other core) and
@@ -922,7 +922,18 @@ def _label_components(means, covs, weights, colors, x=None):
             # cluster can outweigh a bead colour). Rivals of the first colour's hue only
             # (black and white beads): the heaviest. Nearly as heavy means against the first
             # colour too: a heavier void does not push a bead colour out of the rivals.
-            top = min(max(m for _, m, _ in candidates), mass_1)
+            # The heaviest is weighed among the lit candidates only: one a shadow's gap
+            # darker than a substantial candidate of another hue than the first colour (the
+            # voids and the layer behind of both colours, chained into one unlit cluster,
+            # below the second colour's lit faces) would, as ``top``, push those faces out of
+            # the rivals and make the layer behind that colour's core. A candidate of the
+            # first colour's hue above it (that colour's own shading) says nothing: black
+            # beads lie a shadow's gap below cream beads' shaded rims.
+            lit_mass = [m for k, m, _ in candidates
+                        if not any(not same and m2 >= SHADOW_WEIGHT * m
+                                   and means[j][2] > means[k][2] + SHADOW_GAP[0]
+                                   for j, m2, same in candidates)]
+            top = min(max(lit_mass or [m for _, m, _ in candidates]), mass_1)
             rivals = [c for c in candidates if c[1] >= RIVAL_SHARE * top]
             other_hue = [k for k, _, same in rivals if not same]
             k2 = (max(other_hue, key=lambda k: means[k][2]) if other_hue

@@ -347,3 +347,52 @@ def test_in_a_noisy_photograph_the_least_noisy_component_can_be_a_clusters_core(
     assert levels[0] < levels[1]
     assert _lit_core([0, 1], means, weights) == 1
     assert _lit_core([0, 1], means, weights, noise=levels) == 0
+
+
+def test_a_heavy_unlit_candidate_does_not_push_the_lit_second_colour_out(rng):
+    # The mixture of a twin-rendered photograph (red and blue beads, grey void (30, 28, 32),
+    # layer behind at 12 %; H1's diagnosis, session 7): red (3, 4), blue's lit faces (2,
+    # 0.172), the voids and the layer behind of both colours chained into one unlit cluster
+    # (0, 1: 0.298) and a grey void (5). Weighed against the unlit cluster's mass, blue was
+    # no rival: blue's core became the layer behind (0), a dark floor followed and blue
+    # counted 13 % too many pixels. The heaviest candidate is the heaviest lit one.
+    from rockrotate.segment import _label_components
+
+    means, covs, weights = _mixture([
+        (0.150, (-0.27, -0.90, -5.35), (0.72, 0.63, 0.43)),
+        (0.148, (1.49, 0.85, -5.65), (0.59, 0.70, 0.40)),
+        (0.172, (-0.93, -1.96, -2.41), (0.31, 0.22, 0.48)),
+        (0.240, (2.00, 1.53, -2.60), (0.22, 0.32, 0.32)),
+        (0.130, (1.96, 1.46, -3.20), (0.29, 0.41, 0.39)),
+        (0.160, (-0.05, -0.12, -4.30), (0.42, 0.40, 0.25))])
+    classes, _, _, _, cores, _ = _label_components(means, covs, weights, None,
+                                                   _draw(rng, means, covs, weights))
+    assert cores == (3, 2)
+    assert {classes[2], classes[3]} == {1, 2}
+    assert classes[0] == classes[1] == classes[5] == 0
+
+
+def test_a_dark_bead_colour_below_the_first_colours_shading_is_lit(rng):
+    # The mixture of a cream-and-black photograph (streamwise pattern, seed 11): cream (4;
+    # its shading 0 and 5), black (3), a grey of black highlights and blends
+    # (1) and the void (2). Black lies a shadow's gap below cream's shading 0 (0.122):
+    # weighed as unlit against it, black's mass dropped out of ``top``, the
+    # grey became colour B and fraction_a was off by 0.055. Only a candidate of another
+    # hue than the first colour above it marks a candidate unlit.
+    from rockrotate.segment import _label_components
+
+    means = np.array([[0.105, 0.437, -1.88], [0.0, 0.001, -3.182], [0.001, 0.005, -5.793],
+                      [0.0, 0.002, -4.013], [0.106, 0.433, -0.808], [0.098, 0.405, -3.561]])
+    covs = np.array([
+        [[0.002, 0.0, 0.0013], [0.0, 0.0021, 0.002], [0.0013, 0.002, 0.5868]],
+        [[0.0022, 0.0, -0.0002], [0.0, 0.0023, -0.0005], [-0.0002, -0.0005, 0.9359]],
+        [[0.0023, -0.0001, -0.0002], [-0.0001, 0.0024, -0.0002], [-0.0002, -0.0002, 0.141]],
+        [[0.0025, 0.0, 0.0001], [0.0, 0.0025, 0.0], [0.0001, 0.0, 0.0844]],
+        [[0.002, 0.0001, -0.0006], [0.0001, 0.0023, -0.0025], [-0.0006, -0.0025, 0.0569]],
+        [[0.0022, 0.0006, 0.0086], [0.0006, 0.0043, 0.0351], [0.0086, 0.0351, 0.6909]]])
+    weights = np.array([0.122, 0.104, 0.083, 0.315, 0.354, 0.022])
+    weights = weights / weights.sum()
+    classes, _, _, _, cores, _ = _label_components(means, covs, weights, None,
+                                                   _draw(rng, means, covs, weights))
+    assert cores == (4, 3)
+    assert classes[4] != classes[3] and classes[1] == classes[2] == 0
