@@ -445,6 +445,12 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
+def _inside_band(t, edge: float) -> NDArray[np.bool_]:
+    """The lines ``t`` [px] 1-8 px inside ``edge`` [px], whose dark levels the wall-edge rule
+    reads (:func:`_wall_edge`)."""
+    return (t < edge - 1.0) & (t >= edge - 8.0)
+
+
 def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
     """Offset of the tube wall beyond a bed that stops short of it, or None.
 
@@ -461,7 +467,7 @@ def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
     on those 1-8 px inside ``edge`` only.
     """
     t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
-    inside = (t < edge - 1.0) & (t >= edge - 8.0)
+    inside = _inside_band(t, edge)
     beyond = np.flatnonzero(t > edge + 0.5)
     if not inside.any() or beyond.size < 2 or beyond[0] == 0:
         return None
@@ -495,7 +501,7 @@ def _side_hits(rgb, start, direction, normal, length, n_seg, search_px) -> list:
     rows = np.zeros(lines.t.size, dtype=bool)
     for _, e in hits:
         if e is not None:
-            rows |= (lines.t < e - 1.0) & (lines.t >= e - 8.0)
+            rows |= _inside_band(lines.t, e)
     dark = np.full(lines.std.shape, np.nan)
     if rows.any():
         dark[rows] = lines.dark(np.flatnonzero(rows))
