@@ -165,6 +165,8 @@ _EDGE_WINDOW = 2.0        # texture "just inside" a line: within this [px]
 _EDGE_DROP = 0.25         # a line below this fraction of that texture ends the interior [-]
 _TAIL_FRACTION = 0.1      # ... or below this fraction of the interior's texture [-]
 _INNER_SEARCH = 2.0       # profiles reach this many search_px inside a side [-]
+_DEEP_REACH = 0.5         # ... or, where no bed edge lies within that reach, this fraction of
+                          # the tube's extent across the side [-]
 _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its grey [-]
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
 _GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
@@ -306,12 +308,12 @@ def _from_centre(centre_xy, angle_deg, length, height) -> TubeGeometry:
                         length_px=n_len, height_px=n_hgt)
 
 
-def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
+def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg, inner_px):
     """Variance along lines parallel to one side, per segment: (n_offsets, n_seg), offsets,
     segment centres, and the first pass's :class:`_Lines` (1 px apart).
 
-    The lines are ``_PROFILE_STEP`` apart from ``_INNER_SEARCH`` x ``search_px`` inside to
-    ``search_px`` outside (a bed may end short of the wall: deeper in); only those within
+    The lines are ``_PROFILE_STEP`` apart from ``inner_px`` inside to ``search_px`` outside
+    (a bed may end short of the wall: deeper in); only those within
     ``_FINE_MARGIN`` of where a first pass, every ``_COARSE_EVERY``-th line, finds the edge
     are sampled (the first pass's among them already), the others interpolated from that
     pass (they only set the wall's level).
@@ -321,7 +323,7 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg):
     n_pos = per_seg * n_seg
     s = (np.arange(n_pos) + 0.5) * (usable / n_pos) + 0.05 * length
     dt = _PROFILE_STEP
-    t = np.arange(-_INNER_SEARCH * search_px, search_px + dt / 2, dt)
+    t = np.arange(-float(inner_px), search_px + dt / 2, dt)
     first = np.arange(0, t.size, _COARSE_EVERY)
     if first[-1] != t.size - 1:
         first = np.r_[first, t.size - 1]
@@ -489,11 +491,12 @@ def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
     return None
 
 
-def _side_hits(rgb, start, direction, normal, length, n_seg, search_px) -> list:
+def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px) -> list:
     """One side's (segment centre, edge offset) [px] of the segments that find an edge (the
-    texture's end, or the wall's edge beyond a bed that stops short of it)."""
+    texture's end, or the wall's edge beyond a bed that stops short of it), searched from
+    ``inner_px`` inside the side to ``search_px`` outside."""
     var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length, search_px,
-                                            n_seg)
+                                            n_seg, inner_px)
     hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
     # a bed short of the wall or the end cap: the wall's edge beyond it; the gaps' levels
     # of the lines inside the edges only
@@ -525,7 +528,14 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
     # one side after another (on two threads OpenCV's remap threads and ours crowd the two
     # cores: slower, session 6)
     for key, (start, direction, normal, length, n_seg) in sides.items():
-        hits = _side_hits(rgb, start, direction, normal, length, n_seg, search_px)
+        inner = _INNER_SEARCH * search_px
+        hits = _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner)
+        # a tube wall (a rim, a glare line) can hold the coarse region's edge beyond an empty
+        # band wider than the usual reach: where no edge is found, or one so deep that the
+        # wall rule cannot read the 8 px inside it, search again from deep inside
+        deep = _DEEP_REACH * (big_h if key in ("top", "bottom") else big_l)
+        if deep > inner and (not hits or any(e < -inner + 9.0 for _, e in hits)):
+            hits = _side_hits(rgb, start, direction, normal, length, n_seg, search_px, deep)
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue

@@ -1,0 +1,43 @@
+"""The tube finder where the bed stops well short of the top wall (a half-full tube).
+
+A photograph of a tube rung run (``twin experiment --fidelity tube``) shows the bed, above it
+an empty band of the tube's void, then the tube wall seen edge-on as a bright rim. The rim's
+outer edge is textured on the coarse pass (a sharp step from the backdrop), so the coarse
+region can reach it across the band; the interior is the rim's INNER edge, whatever the
+band's height, or the grid's cells would not be the tube's.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rockrotate.tube import find_tube
+from twin.experiments import wall_layer
+from twin.render import Camera, render
+
+LENGTH, SIDE = 0.05, 0.018          # a 5 cm tube of side 1.8 cm [m]
+RADII = (1.5e-3, 2.5e-3)            # 3 / 5 mm beads [m]
+PX_PER_MM = 5.0
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+@pytest.mark.parametrize("band", [0.25, 0.4, 0.55])
+def test_top_is_the_rims_inner_edge_above_an_empty_band(band, seed):
+    """Beads only below ``band`` of the side from the top: 22-50 px of empty void between
+    the bed and the rim, against the usual reach of 24 px (session 7's finder took the bed's
+    surface at 0.4, seed 8, and the rim's outer edge at 0.55). Every side within 0.5 px of
+    the interior's true edges (the finder's accuracy on a full tube)."""
+    rng = np.random.default_rng(seed)
+    pos, rad, species = wall_layer(LENGTH, SIDE, RADII, (0.5, 0.5), rng=rng)
+    below = pos[:, 2] - rad < (0.5 - band) * SIDE      # the z = +side/2 wall is the top
+    camera = Camera(px_per_mm=PX_PER_MM)
+    photo = render(pos[below], rad[below], species[below], length=LENGTH, side=SIDE,
+                   facing_wall=-1, camera=camera, seed=1)
+    m = camera.margin_px
+    truth_y = (m, m + SIDE * 1e3 * PX_PER_MM)
+    truth_x = (m, m + LENGTH * 1e3 * PX_PER_MM)
+    corners = find_tube(photo.image).corners_xy
+    found_y = (corners[:, 1].min(), corners[:, 1].max())
+    found_x = (corners[:, 0].min(), corners[:, 0].max())
+    assert np.allclose(found_y, truth_y, atol=0.5), (found_y, truth_y)
+    assert np.allclose(found_x, truth_x, atol=0.5), (found_x, truth_x)
