@@ -156,6 +156,8 @@ _COARSE_SIDE = 512      # strided copy's longer side [px]
 _COARSE_SHORT = 48      # strided copy's shorter side, at least [px]
 _TEXTURE_WINDOW = 5     # local standard deviation window on the strided copy [px]
 _MIN_CONTRAST = 1.8     # textured interior over untextured surroundings, std ratio [-]
+_MIN_BED_SHARE = 0.25   # the bed covers at least this share of the region (a short pile in
+                        # a tube whose walls outline the region) [-]
 _WIDER_REGION = 1.2     # the log-texture region replaces the linear one when this much larger
 _PROFILE_POSITIONS = 512  # most positions along a side sampled for its profiles [px]
 _PROFILE_STEP = 0.25      # offset step of the profiles across a side [px]
@@ -165,8 +167,8 @@ _EDGE_WINDOW = 2.0        # texture "just inside" a line: within this [px]
 _EDGE_DROP = 0.25         # a line below this fraction of that texture ends the interior [-]
 _TAIL_FRACTION = 0.1      # ... or below this fraction of the interior's texture [-]
 _INNER_SEARCH = 2.0       # profiles reach this many search_px inside a side [-]
-_DEEP_REACH = 0.5         # ... or, where no bed edge lies within that reach, this fraction of
-                          # the tube's extent across the side [-]
+_DEEP_REACH = 1.0         # ... or, where no bed edge lies within that reach, this fraction of
+                          # the coarse region's extent across the side [-]
 _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its grey [-]
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
 _GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
@@ -250,7 +252,9 @@ def _coarse_rectangle(rgb, step, name):
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
     region = region.astype(bool)
     thin_region = region[::2, ::2]
-    inside = float(np.median(thin[thin_region])) if np.any(thin_region) else 0.0
+    # the texture that the bed's least share of the region reaches
+    inside = float(np.quantile(thin[thin_region], 1.0 - _MIN_BED_SHARE)) \
+        if np.any(thin_region) else 0.0
     outside = float(np.median(thin[~thin_region])) if np.any(~thin_region) else 0.0
     if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
         raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "

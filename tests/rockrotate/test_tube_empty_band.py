@@ -41,3 +41,22 @@ def test_top_is_the_rims_inner_edge_above_an_empty_band(band, seed):
     found_x = (corners[:, 0].min(), corners[:, 0].max())
     assert np.allclose(found_y, truth_y, atol=0.5), (found_y, truth_y)
     assert np.allclose(found_x, truth_x, atol=0.5), (found_x, truth_x)
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_a_short_pile_against_one_end_cap_is_found(seed):
+    """Beads over the first 45 % of the tube only (a pile at one end cap after a rock): the
+    coarse region is the rim's outline, mostly empty void, and must not be rejected as
+    untextured (session 7: "no bead-filled tube found"); the interior within 1 px."""
+    rng = np.random.default_rng(seed)
+    pos, rad, species = wall_layer(LENGTH, SIDE, RADII, (0.5, 0.5), rng=rng)
+    pile = pos[:, 0] + rad < 0.45 * LENGTH
+    camera = Camera(px_per_mm=PX_PER_MM)
+    photo = render(pos[pile], rad[pile], species[pile], length=LENGTH, side=SIDE,
+                   facing_wall=-1, camera=camera, seed=1)
+    m = camera.margin_px
+    corners = find_tube(photo.image).corners_xy
+    assert np.allclose((corners[:, 1].min(), corners[:, 1].max()),
+                       (m, m + SIDE * 1e3 * PX_PER_MM), atol=1.0)
+    assert np.allclose((corners[:, 0].min(), corners[:, 0].max()),
+                       (m, m + LENGTH * 1e3 * PX_PER_MM), atol=1.0)
