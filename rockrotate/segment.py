@@ -976,7 +976,7 @@ def _label_components(means, covs, weights, colors, x=None):
     floors = None
     dark = None
     if distinct:
-        floors = _shade_floors(x, means, covs, classes, k1, k2)
+        floors = _shade_floors(x, means, covs, weights, classes, k1, k2, flat)
         kd = k1 if means[k1][2] < means[k2][2] else k2
         if abs(gap) >= DARK_GAP:
             # a dark colour (black beside cream): the lighter colour's shadowed layer behind
@@ -1010,16 +1010,19 @@ def _label_components(means, covs, weights, colors, x=None):
             core_pair, dark)
 
 
-def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
+def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float | None:
     """Kittler-Illingworth minimum-error threshold of ``values`` within [lo, hi].
 
-    Models the histogram as two Gaussians split at T and picks the T that minimises
-    ``P1 ln s1 + P2 ln s2 - P1 ln P1 - P2 ln P2`` (the Bayes error of that model).
+    Models the histogram (each value counting ``weights``, default 1) as two Gaussians split
+    at T and picks the T that minimises ``P1 ln s1 + P2 ln s2 - P1 ln P1 - P2 ln P2`` (the
+    Bayes error of that model).
     J. Kittler and J. Illingworth, Pattern Recognition 19, 41 (1986).
     """
     edges = np.arange(lo, hi + step, step)
     idx = np.floor((values - lo) / step).astype(np.int64)   # numpy.histogram's bins
-    hist = np.bincount(idx[(idx >= 0) & (idx < edges.size - 1)], minlength=edges.size - 1)
+    inside = (idx >= 0) & (idx < edges.size - 1)
+    hist = np.bincount(idx[inside], weights=None if weights is None else weights[inside],
+                       minlength=edges.size - 1)
     if hist.sum() < 50:
         return None
     h = hist.astype(np.float64)
@@ -1068,27 +1071,77 @@ def _single_colour(means, covs, weights, core, colors, flat):
     return classes, hexes[0], hexes[1], None, None, None
 
 
-def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
+def _shade_floors(x, means, covs, weights, classes, k1, k2, flat) -> list[float]:
     """Per bead hue, the log brightness that splits its lit beads from the shadow.
 
     The samples of each hue (the nearer core in chromaticity, pooled core covariance) are
-    thresholded in ``w`` by minimum-error thresholding over [core - 3, core + 1], never below
-    ``core - FLOOR_DEPTH``: deeper than a lit bead's rim is shadow, or a blend of a void with
-    the bead beside it (where the voids are a lighter grey than the painter's, as in
-    ``twin.render``'s photographs, the threshold fell 2.2 below the core and took blurred
-    voids for beads).
+    split in ``w`` where a darker population begins, of either kind, whichever lies higher,
+    and never deeper than ``core - FLOOR_DEPTH`` (a lit bead's rim, lit by the ambient share
+    alone: deeper is shadow, or a blend of a void with the bead beside it):
+
+    - one with a mode of its own below the colour's shading (voids, and their blurred or
+      compressed blends with the bead edges beside them): the trough between the two
+      (:func:`_density_valley`), where the fewest pixels change side;
+    - one that overlaps the shading without a trough (the layer behind in shadow, whose
+      brightness spreads over a range): the minimum-error threshold over [core - 3,
+      core + 1] (Kittler-Illingworth), each sample counting by its chance of not being a flat
+      surface (the neither components of ``flat``: voids, the backdrop, whose pixels the
+      look-up table gives to neither anyway, :func:`_flat_surfaces_neither`). A flat surface
+      is one brightness, a narrow spike; beside one the two-Gaussian model pays less for
+      moving the colour's skewed lower tail (its rims) into the dark class than it gains from
+      the colour's narrower spread, and cut into the rims: in ``twin.render``'s photographs
+      (grey voids 1.75 below a blue core, its rims down to 1.3) 0.9-1.2 below the core, 1-5 %
+      of blue lost.
     """
     pooled = np.linalg.inv(0.5 * (covs[k1, :2, :2] + covs[k2, :2, :2]))
     d1 = x[:, :2] - means[k1, :2]
     d2 = x[:, :2] - means[k2, :2]
     near_1 = _quad_form_2(d1, pooled) <= _quad_form_2(d2, pooled)
     side = np.where(near_1, classes[k1], classes[k2])
+    surfaces = flat & (classes == 0)
+    solid = np.ones(x.shape[0])
+    if surfaces.any():
+        log_r, _ = _log_resp(x, means, covs, weights)
+        solid = np.clip(1.0 - np.exp(log_r[:, surfaces]).sum(axis=1), 0.0, 1.0)
     floors = []
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
         lo = means[k, 2] - 3.0
-        t = _minimum_error_threshold(x[side == label, 2], lo, means[k, 2] + 1.0)
-        floors.append(float(max(float(lo) if t is None else t, means[k, 2] - FLOOR_DEPTH)))
+        mine = side == label
+        deepest = means[k, 2] - FLOOR_DEPTH
+        t = _minimum_error_threshold(x[mine, 2], lo, means[k, 2] + 1.0, weights=solid[mine])
+        trough = _density_valley(x[mine, 2], deepest, means[k, 2] - 0.5 * SHADE_RANGE)
+        floors.append(float(max(deepest, -np.inf if t is None else t,
+                                -np.inf if trough is None else trough)))
     return floors
+
+
+VALLEY_SMOOTH = 0.1   # smoothing of a brightness histogram before its trough is sought [-]
+                      # (about the look-up table's w bin, 9 / 96)
+
+
+def _density_valley(values, lo, hi, step=0.02) -> float | None:
+    """Brightness in [lo, hi] where the density of ``values`` is least (None: < 50 values).
+
+    The histogram (``step`` bins) is smoothed by a Gaussian of ``VALLEY_SMOOTH`` (sampling
+    noise; the classification table cannot resolve finer), over a range widened by three of
+    them so the ends are smoothed alike.
+    """
+    if np.count_nonzero(values >= lo) < 50:
+        return None
+    pad = 3.0 * VALLEY_SMOOTH
+    edges = np.arange(lo - pad, hi + pad + step, step)
+    idx = np.floor((values - edges[0]) / step).astype(np.int64)
+    inside = (idx >= 0) & (idx < edges.size - 1)
+    hist = np.bincount(idx[inside], minlength=edges.size - 1).astype(np.float64)
+    half = int(math.ceil(pad / step))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / VALLEY_SMOOTH) ** 2)
+    smooth = np.convolve(hist, kernel / kernel.sum(), mode="same")
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    window = np.flatnonzero((centres >= lo) & (centres <= hi))
+    if window.size == 0:
+        return None
+    j = window[::-1][int(np.argmin(smooth[window][::-1]))]   # ties: the brightest
+    return float(centres[j])
 
 
 # --------------------------------------------------------------------------- public
