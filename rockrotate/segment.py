@@ -29,10 +29,11 @@ voids).
 With two distinct hues each pixel takes the hue of the nearer core (pooled chromaticity
 metric, so a pixel that blends two beads goes to the one covering more of it; highlights,
 brighter than both cores, go to the more probable colour), and is "neither" below that hue's
-shade floor, found by minimum-error thresholding of the hue's brightness histogram (Kittler &
-Illingworth), or when a "neither" component of another hue (a void, the layer behind of the
-other colour) explains it better than its hue's bead colour does (that colour's chromaticity
-density times a flat density over its shading), unless it is a blend of the two bead colours
+shade floor, found from the hue's brightness histogram (the trough below its shading, or a
+minimum-error threshold where the shadow overlaps it without one, :func:`_shade_floors`), or
+when a "neither" component of another hue (a void, the layer behind of the other colour)
+explains it better than its hue's bead colour does (that colour's chromaticity density times
+a flat density over its shading), unless it is a blend of the two bead colours
 (an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
 white light (a highlight). With hues too alike (black and white, say) each pixel takes the
 class of largest posterior mass. Pixels that a flat surface's component explains better than

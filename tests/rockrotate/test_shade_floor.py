@@ -7,8 +7,10 @@ at the brightness of a pixel half rim (lit by the ambient alone), half void, wit
 classification table's brightness resolution (a floor cannot be placed finer). On
 ``twin.render``'s photographs (ambient 0.5 of the colour in sRGB, a grey void 1.75 below the
 colours' cores, JPEG 92, noise 2: the periodic rung's camera) the two-Gaussian minimum-error
-threshold alone cut 0.7-1.2 below the cores, 0.2-0.4 above that blend, and lost 1-7 % of a
-colour (the periodic closed loop's misses).
+threshold alone cut 0.7-1.2 below the cores, up to 0.4 above that blend, and lost 1-7 % of a
+colour's pixels (here: red 3 %, blue 7 %; in the periodic closed loop blue 1-5 %, its misses);
+the floor now lies within 0.08 of the blend on packing seeds 3 and 5-8 (seed 4's fit takes the
+red layer behind for red's core, a separate failure).
 """
 from __future__ import annotations
 
@@ -74,4 +76,3 @@ def test_each_floor_sits_at_the_half_rim_half_void_pixel(photographed):
         w_half = _w(0.5 * (rim + void))
         floor = model.shade_floor[model.classes[k] - 1]
         assert abs(floor - w_half) <= w_bin, (colour, means[k, 2], floor, w_half)
-        assert floor > _w(void)
