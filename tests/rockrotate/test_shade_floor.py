@@ -19,7 +19,8 @@ import math
 import numpy as np
 import pytest
 
-from rockrotate.segment import EPS, N_W, W_HI, W_LO, _srgb_to_linear, calibrate, features
+from rockrotate.segment import (EPS, N_W, W_HI, W_LO, _flat, _shade_floors, _srgb_to_linear,
+                                calibrate, features)
 
 LENGTH, SIDE, R_A, R_B = 0.12, 0.03, 1.5e-3, 2.0e-3   # tube [m], bead radii [m]
 
@@ -76,3 +77,44 @@ def test_each_floor_sits_at_the_half_rim_half_void_pixel(photographed):
         w_half = _w(0.5 * (rim + void))
         floor = model.shade_floor[model.classes[k] - 1]
         assert abs(floor - w_half) <= w_bin, (colour, means[k, 2], floor, w_half)
+
+
+def _sphere(rng, n, w_lit, u):
+    """Samples of a shaded bead colour: the twin's factor 0.5 + 0.55 cos (cos of the view angle
+    spread as over a disc's area, density 2 cos), ~2.2 in log-linear brightness per log factor;
+    the rim (cos 0) lies at ``w_lit + 2.2 ln 0.5``."""
+    c = np.sqrt(rng.random(n))
+    return np.column_stack([u[0] + 0.05 * rng.standard_normal(n),
+                            u[1] + 0.05 * rng.standard_normal(n),
+                            w_lit + 2.2 * np.log(0.5 + 0.55 * c)])
+
+
+def _spot(rng, n, w, sd, u):
+    """Samples of one brightness ``w`` +- ``sd``: a flat void, or the layer behind."""
+    return np.column_stack([u[0] + 0.05 * rng.standard_normal(n),
+                            u[1] + 0.05 * rng.standard_normal(n), w + sd * rng.standard_normal(n)])
+
+
+def test_a_void_spike_below_the_rims_does_not_pull_the_floor_into_the_shading():
+    # blue's side: its beads, a flat grey void below their rims, its layer behind; red's side:
+    # its beads and layer behind only. A two-Gaussian threshold put blue's floor 0.8 below its
+    # core, inside its shading (its rims reach 1.2 below): 3 % of blue's pixels lost.
+    rng = np.random.default_rng(0)
+    red, blue, w_lit = (1.9, 1.4), (-0.85, -1.85), -2.3
+    void, behind = (-4.27, 0.09), (-5.5, 0.35)
+    parts = [_sphere(rng, 20000, w_lit, red), _sphere(rng, 20000, w_lit, blue),
+             _spot(rng, 6000, *void, blue), _spot(rng, 6000, *behind, blue),
+             _spot(rng, 6000, *behind, red)]
+    x = np.concatenate(parts)
+    means = np.array([p.mean(axis=0) for p in parts])
+    covs = np.array([np.cov(p.T) for p in parts])
+    weights = np.array([len(p) for p in parts], dtype=np.float64) / len(x)
+    classes = np.array([1, 2, 0, 0, 0])
+    flat = _flat(covs)
+    assert flat.tolist() == [False, False, True, False, False]
+    floors = _shade_floors(x, means, covs, weights, classes, 0, 1, flat)
+    rim = w_lit + 2.2 * math.log(0.5)
+    for floor in floors:
+        assert floor <= rim                          # every lit bead pixel kept
+        assert floor >= behind[0] + 3 * behind[1]    # the layer behind dropped
+    assert floors[1] >= void[0] + 3 * void[1]        # and blue's voids
