@@ -920,7 +920,11 @@ def _label_components(means, covs, weights, colors, x=None):
             # brightness step, which shading and voids make too), the brightest of those: bead
             # faces are lit, voids show the shadowed inside of the packing (a dark, noisy void
             # cluster can outweigh a bead colour). Rivals of the first colour's hue only
-            # (black and white beads): the heaviest. Nearly as heavy means against the first
+            # (black and white beads): the brightest too, for the same reason: the fit may
+            # split the second colour into its lit faces and a heavier component of its rims
+            # (with the voids and the layer behind as dark), which as its core left the lit
+            # faces "neither" (twin.render's large black beads beside white ones: from 4 fit
+            # seeds in 6, -0.21 in I_s). Nearly as heavy means against the first
             # colour too: a heavier void does not push a bead colour out of the rivals.
             # The heaviest is weighed among the lit candidates only: one a shadow's gap
             # darker than a substantial candidate of another hue than the first colour (the
@@ -936,8 +940,7 @@ def _label_components(means, covs, weights, colors, x=None):
             top = min(max(lit_mass or [m for _, m, _ in candidates]), mass_1)
             rivals = [c for c in candidates if c[1] >= RIVAL_SHARE * top]
             other_hue = [k for k, _, same in rivals if not same]
-            k2 = (max(other_hue, key=lambda k: means[k][2]) if other_hue
-                  else max(rivals, key=lambda c: c[1])[0])
+            k2 = max(other_hue or [k for k, _, _ in rivals], key=lambda k: means[k][2])
             break
     if k2 is None:
         return _single_colour(means, covs, weights, [k1], colors, flat)

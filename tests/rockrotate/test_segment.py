@@ -396,3 +396,28 @@ def test_a_dark_bead_colour_below_the_first_colours_shading_is_lit(rng):
                                                    _draw(rng, means, covs, weights))
     assert cores == (4, 3)
     assert classes[4] != classes[3] and classes[1] == classes[2] == 0
+
+
+def test_a_second_colour_of_the_first_ones_hue_is_its_lit_component(rng):
+    # The mixture fitted (fit seed 1) to a twin-rendered photograph of small white beads over
+    # large black ones ("bottom" pattern): white (0, its shading 1), black split into its lit
+    # faces (2) and a heavier component of its rims (4), the flat grey void (3) and the
+    # shadowed layer behind (5). Both black components are same-hue candidates nearly as
+    # heavy as white; taken as the heaviest, the rims were black's core, the lit faces 0.77
+    # above them "neither", and I_s read -0.21 off. Bead faces are lit: the brightest rival.
+    from rockrotate.segment import _label_components
+
+    means, covs, weights = _mixture([
+        (0.193, (0.0, 0.0, -0.42), (0.045, 0.045, 0.232)),
+        (0.101, (0.0, 0.0, -1.24), (0.045, 0.045, 0.615)),
+        (0.173, (0.0, 0.0, -3.75), (0.045, 0.045, 0.299)),
+        (0.227, (0.07, -0.12, -4.27), (0.045, 0.047, 0.045)),
+        (0.209, (0.0, 0.0, -4.52), (0.045, 0.045, 0.356)),
+        (0.097, (0.0, 0.0, -6.02), (0.045, 0.045, 0.147))])
+    classes, _, _, _, _, dark = _label_components(means, covs, weights, None,
+                                                  _draw(rng, means, covs, weights))
+    assert classes[0] == classes[1] != 0
+    assert classes[2] == 3 - classes[0]
+    assert classes[3] == classes[5] == 0
+    # the dark colour's core is its lit component
+    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.75)
