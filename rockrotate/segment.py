@@ -35,7 +35,10 @@ other colour) explains it better than its hue's bead colour does (that colour's 
 density times a flat density over its shading), unless it is a blend of the two bead colours
 (an edge pixel between two beads) or, brighter than the colour's core, of a bead colour and
 white light (a highlight). With hues too alike (black and white, say) each pixel takes the
-class of largest posterior mass. Pixels that a flat surface's component explains better than
+class of largest posterior mass, and the lighter colour ends halfway in log brightness down
+to the darker one's core (its light floor, applied bin by bin: where the fit places a
+component of its rims and blends a little higher or lower, the table hardly moves). Pixels
+that a flat surface's component explains better than
 the bead colour they would take are neither. A clipped pixel (a channel at full scale) has no
 colour to read: it takes the bead colour that encloses it (a specular highlight inside its
 bead), else it is neither (a glare band, ``kernels._clipped_label``).
@@ -87,8 +90,6 @@ MIN_COLOUR_WEIGHT = 0.04   # least share of the tube's pixels of a bead colour [
 FALLBACK_WEIGHT = 0.15     # least weight of a chromatically broad bead colour [-]
 RIVAL_SHARE = 0.7          # a second-colour candidate this close in mass to the heaviest [-]
 SHADOW_WEIGHT = 0.3        # a same-hue cloud lighter than this fraction of the main one [-]
-SAME_HUE_SHARE = 1 / 3     # share of a same-hue pair's brightness gap that is the lighter
-                           # colour's shading [-] (rendered white beads' rims: 0.94 of 3.3)
 SATURATED = 0.5            # log-chromaticity magnitude of a clearly saturated colour [-]
 FLOOR_DEPTH = 1.5          # deepest a colour's shade floor lies below its core [-]: a lit
                            # bead's rim, lit by the ambient share (>= ~0.2) alone
@@ -197,6 +198,10 @@ class ColourModel:
     context_px : int or None
         Probe distance [px] of the rule that gives a highlight on a dark bead to the bead
         (about half a small bead's radius, from the bead sizes); None: the default.
+    light_floor : (int, float) or None
+        ``(label, floor)`` of the lighter colour when the hues are too alike (black and
+        white): its pixels below ``floor``, halfway in log brightness between the two
+        colours' cores, are neither (blends with the darker colour, the layer behind).
     """
 
     means: tuple
@@ -210,6 +215,7 @@ class ColourModel:
     cores: tuple | None = None
     dark_floor: tuple | None = None
     context_px: int | None = None
+    light_floor: tuple | None = None
     _arrays: dict = field(default=None, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self):
@@ -264,7 +270,8 @@ class ColourModel:
                     shade_floor=None if self.shade_floor is None else list(self.shade_floor),
                     cores=None if self.cores is None else [int(k) for k in self.cores],
                     dark_floor=None if self.dark_floor is None else list(self.dark_floor),
-                    context_px=self.context_px)
+                    context_px=self.context_px,
+                    light_floor=None if self.light_floor is None else list(self.light_floor))
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "colour model") -> "ColourModel":
@@ -288,7 +295,9 @@ class ColourModel:
                            int(data["dark_floor"][0]), float(data["dark_floor"][1]),
                            float(data["dark_floor"][2])),
                        context_px=None if data.get("context_px") is None else int(
-                           data["context_px"]))
+                           data["context_px"]),
+                       light_floor=None if data.get("light_floor") is None else (
+                           int(data["light_floor"][0]), float(data["light_floor"][1])))
         except RockrotateError as error:
             raise RockrotateError(f"{source}: {error}") from None
         except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -324,7 +333,9 @@ class ColourModel:
                            cores=None if self.cores is None else self.cores[::-1],
                            dark_floor=None if self.dark_floor is None else (
                                3 - int(self.dark_floor[0]), *self.dark_floor[1:]),
-                           context_px=self.context_px)
+                           context_px=self.context_px,
+                           light_floor=None if self.light_floor is None else (
+                               3 - int(self.light_floor[0]), self.light_floor[1]))
 
 
 def lookup_table(model: ColourModel) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
@@ -379,6 +390,12 @@ def _lookup_table_cached(model):
                         np.log(arr["weights"]) - 0.5 * logdet_u, roles, axes,
                         -np.log(span), np.maximum(lin, 1e-6), blend_precision,
                         np.array([arr["means"][k, 2] for k in model.cores]))
+    if model.light_floor is not None:
+        # the lighter colour ends halfway down to the darker one, bin by bin
+        centres = W_LO + (np.arange(lut.shape[2]) + 0.5) / axes[3]
+        block = lut[:, :, centres < model.light_floor[1]]
+        block[block == int(model.light_floor[0])] = 0
+        lut[:, :, centres < model.light_floor[1]] = block
     _flat_surfaces_neither(lut, axes, arr["means"], prec, log_norms, arr["classes"],
                            _flat(arr["covs"]) & (arr["classes"] == 0))
     if model.dark_floor is not None:
@@ -842,7 +859,12 @@ def _label_components(means, covs, weights, colors, x=None):
     highlight: its chromaticity is the core's (and nearer to it than to the other core) and
     its brightness within ``SHADE_RANGE`` of the core's, or brighter than both cores
     (a highlight). Darker ones (shadowed beads behind, voids) and ones between two bead
-    colours of the same chromaticity (e.g. a grey between black and white beads) are neither.
+    colours of the same chromaticity (e.g. a grey between black and white beads) are neither,
+    except that with one hue for both a component nearer the lighter core in brightness is
+    the lighter colour's, down to its light floor halfway to the darker core.
+
+    Returns ``(classes, hex_a, hex_b, shade_floors, cores, dark_floor, light_floor)``
+    (:class:`ColourModel`'s fields of those names).
     """
     # bead colours are tight in chromaticity (one albedo); broad components are mixtures of
     # edges, glare or shadow and never a core
@@ -963,12 +985,16 @@ def _label_components(means, covs, weights, colors, x=None):
             near = int(np.argmin([abs(means[k][2] - m[2]) for m, _ in core_stats]))
         m_near = core_stats[near][0]
         same_hue = d[near] <= CHROMA_DISTINCT
-        # one hue for both colours: a component darker than the lighter core by less than
-        # a third of the cores' brightness gap is that colour's shading (a sphere's lit
-        # face spans ~1.5 in w); the darker colour's shading below it is its dark floor's
+        # one hue for both colours: a component nearer the lighter core in brightness is
+        # that colour's shading down to its light floor, halfway to the darker core, bin by
+        # bin (the fit places a component of its rims and of blends with the darker colour
+        # a little above or below any share of the gap, from one start or another: twin
+        # white beads' such component 1.08 or 1.12 below their core, and a third of the gap,
+        # 1.09, counted it whole or not at all: fraction_a +0.078 or 0.000); the darker
+        # colour's shading below its core is its dark floor's
         shade = SHADE_RANGE
         if not distinct and m_near[2] == brightest and means[k][2] < brightest:
-            shade = max(SHADE_RANGE, SAME_HUE_SHARE * abs(gap))
+            shade = np.inf
         if same_hue and abs(means[k][2] - m_near[2]) <= shade:
             classes[k] = near + 1
         elif same_hue and means[k][2] > brightest and m_near[2] == brightest or (
@@ -978,6 +1004,7 @@ def _label_components(means, covs, weights, colors, x=None):
     lit2 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 2])
     floors = None
     dark = None
+    light = None if distinct else (1 if m1[2] > m2[2] else 2, float(brightest - 0.5 * abs(gap)))
     if distinct:
         floors = _shade_floors(x, means, covs, classes, k1, k2)
         kd = k1 if means[k1][2] < means[k2][2] else k2
@@ -1009,8 +1036,9 @@ def _label_components(means, covs, weights, colors, x=None):
         floors = None if floors is None else floors[::-1]
         core_pair = None if core_pair is None else core_pair[::-1]
         dark = None if dark is None else (3 - dark[0], dark[1], dark[2])
+        light = None if light is None else (3 - light[0], light[1])
     return (classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors)),
-            core_pair, dark)
+            core_pair, dark, light)
 
 
 def _minimum_error_threshold(values, lo, hi, step=0.02) -> float | None:
@@ -1068,7 +1096,7 @@ def _single_colour(means, covs, weights, core, colors, flat):
         if k in core or (same_hue and not flat[k] and means[k][2] >= m[2] - SHADE_RANGE):
             classes[k] = label
     hexes = [_hex(lit), "#000000"] if label == 1 else ["#000000", _hex(lit)]
-    return classes, hexes[0], hexes[1], None, None, None
+    return classes, hexes[0], hexes[1], None, None, None, None
 
 
 def _shade_floors(x, means, covs, classes, k1, k2) -> list[float]:
@@ -1100,11 +1128,12 @@ def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> Colour
     nominal = parse_colors(colors)
     means, covs, weights = _fit_mixture(samples, seed=seed)
     x = np.concatenate([_corrected(s.feat, s.design, s.coef) for s in samples])
-    classes, hex_a, hex_b, floors, cores, dark = _label_components(means, covs, weights,
-                                                                   nominal, x)
+    classes, hex_a, hex_b, floors, cores, dark, light = _label_components(
+        means, covs, weights, nominal, x)
     return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
                                    colour_b=hex_b, pinned=nominal is not None,
-                                   shade_floor=floors, cores=cores, dark_floor=dark)
+                                   shade_floor=floors, cores=cores, dark_floor=dark,
+                                   light_floor=light)
 
 
 CALIBRATION_RESTARTS = 5     # mixture fits of a calibration, from consecutive seeds [-]

@@ -151,7 +151,7 @@ def test_a_light_colours_shading_component_is_that_colour_for_a_same_hue_pair(rn
     pick = rng.choice(len(weights), size=4000, p=weights)
     x = means[pick] + rng.standard_normal((4000, 3)) * np.sqrt(np.diagonal(covs, axis1=1,
                                                                            axis2=2))[pick]
-    classes, _, _, floors, cores, dark = _label_components(means, covs, weights, None, x)
+    classes, _, _, floors, cores, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[5] == classes[1] != 0 and classes[2] not in (0, classes[1])
     assert classes[4] == 0 and classes[0] == 0
     assert floors is None and cores is None and dark[0] == classes[2]
@@ -276,7 +276,7 @@ def test_a_void_inside_a_broad_neither_cloud_is_neither_in_the_lut(rng):
         (0.042, (-1.506, 0.505, -2.043), (0.196, 0.066, 0.398)),
         (0.039, (0.983, 2.555, -1.937), (0.052, 0.139, 0.163)),
         (0.234, (0.990, 2.564, -2.510), (0.050, 0.133, 0.357))])
-    classes, hex_a, hex_b, floors, cores, dark = _label_components(
+    classes, hex_a, hex_b, floors, cores, dark, _ = _label_components(
         means, covs, weights, None, _draw(rng, means, covs, weights))
     assert cores is not None and {classes[1], classes[5]} == {1, 2} and classes[2] == 0
     model = ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
@@ -365,7 +365,7 @@ def test_a_heavy_unlit_candidate_does_not_push_the_lit_second_colour_out(rng):
         (0.240, (2.00, 1.53, -2.60), (0.22, 0.32, 0.32)),
         (0.130, (1.96, 1.46, -3.20), (0.29, 0.41, 0.39)),
         (0.160, (-0.05, -0.12, -4.30), (0.42, 0.40, 0.25))])
-    classes, _, _, _, cores, _ = _label_components(means, covs, weights, None,
+    classes, _, _, _, cores, _, _ = _label_components(means, covs, weights, None,
                                                    _draw(rng, means, covs, weights))
     assert cores == (3, 2)
     assert {classes[2], classes[3]} == {1, 2}
@@ -392,7 +392,7 @@ def test_a_dark_bead_colour_below_the_first_colours_shading_is_lit(rng):
         [[0.0022, 0.0006, 0.0086], [0.0006, 0.0043, 0.0351], [0.0086, 0.0351, 0.6909]]])
     weights = np.array([0.122, 0.104, 0.083, 0.315, 0.354, 0.022])
     weights = weights / weights.sum()
-    classes, _, _, _, cores, _ = _label_components(means, covs, weights, None,
+    classes, _, _, _, cores, _, _ = _label_components(means, covs, weights, None,
                                                    _draw(rng, means, covs, weights))
     assert cores == (4, 3)
     assert classes[4] != classes[3] and classes[1] == classes[2] == 0
@@ -414,10 +414,49 @@ def test_a_second_colour_of_the_first_ones_hue_is_its_lit_component(rng):
         (0.227, (0.07, -0.12, -4.27), (0.045, 0.047, 0.045)),
         (0.209, (0.0, 0.0, -4.52), (0.045, 0.045, 0.356)),
         (0.097, (0.0, 0.0, -6.02), (0.045, 0.045, 0.147))])
-    classes, _, _, _, _, dark = _label_components(means, covs, weights, None,
-                                                  _draw(rng, means, covs, weights))
+    classes, _, _, _, _, dark, light = _label_components(means, covs, weights, None,
+                                                         _draw(rng, means, covs, weights))
     assert classes[0] == classes[1] != 0
     assert classes[2] == 3 - classes[0]
     assert classes[3] == classes[5] == 0
-    # the dark colour's core is its lit component
+    # the dark colour's core is its lit component; white ends halfway down to it
     assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.75)
+    assert light == (classes[0], pytest.approx(0.5 * (-0.42 - 3.75)))
+
+
+def test_the_lighter_of_one_hue_ends_halfway_to_the_darker_bin_by_bin(rng):
+    # Small white beads over large black ones, twin-rendered ("left" pattern): white (0), a
+    # broad component of its rims and of blends with black (1), black (2, its rims 4), the
+    # flat void (3), the layer behind (5). Fit seeds 1 and 3 placed (1) 1.08 and 1.12 below
+    # white's core; a third of the cores' gap (1.09) counted it whole as white or not at
+    # all: fraction_a +0.078 or 0.000. It is white's, and white's pixels end halfway down to
+    # black, in the look-up table, wherever the fit put the component.
+    from rockrotate.segment import ColourModel, _label_components, lookup_table
+    from rockrotate.segment import W_LO
+
+    rows = [(0.179, (0.0, 0.0, -0.47), (0.045, 0.045, 0.271)),
+            (0.088, (0.0, 0.0, -1.55), (0.045, 0.045, 0.767)),
+            (0.202, (0.0, 0.0, -3.75), (0.045, 0.045, 0.261)),
+            (0.226, (0.07, -0.12, -4.27), (0.046, 0.047, 0.045)),
+            (0.190, (0.0, 0.0, -4.51), (0.045, 0.045, 0.365)),
+            (0.116, (0.0, 0.0, -6.02), (0.045, 0.045, 0.143))]
+    tables = []
+    for shift in (0.0, -0.04):     # the shaded component 1.08 / 1.12 below white's core
+        rows[1] = (rows[1][0], (0.0, 0.0, -1.55 + shift), rows[1][2])
+        means, covs, weights = _mixture(rows)
+        classes, hex_a, hex_b, floors, cores, dark, light = _label_components(
+            means, covs, weights, None, _draw(rng, means, covs, weights))
+        assert classes[1] == classes[0] != 0 and light[0] == classes[0]
+        assert light[1] == pytest.approx(0.5 * (-0.47 - 3.75))
+        model = ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
+                                        colour_b=hex_b, shade_floor=floors, cores=cores,
+                                        dark_floor=dark, light_floor=light)
+        assert ColourModel.from_dict(model.to_dict()) == model
+        assert model.swapped().light_floor == (3 - light[0], light[1])
+        lut, axes = lookup_table(model)
+        centres = W_LO + (np.arange(lut.shape[2]) + 0.5) / axes[3]
+        grey = lut[lut.shape[0] // 2, lut.shape[1] // 2]     # u = 0: the hue of both
+        assert not np.any(grey[centres < light[1]] == light[0])
+        tables.append(grey)
+    # the grey axis reads the same from both fits
+    assert np.mean(tables[0] == tables[1]) >= 0.95

@@ -140,7 +140,7 @@ def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
             (0.083, (0.0, 0.0, -1.067), (*s, 0.431)),
             (0.138, (0.0, 0.0, -0.389), (*s, 0.197))]
     means, covs, weights, x = _mixture_sample(rows)
-    classes, _, _, _, _, dark = _label_components(means, covs, weights, None, x)
+    classes, _, _, _, _, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[4] == classes[5] != 0 and classes[2] not in (0, classes[5])
     assert classes[0] == 0
     # black's core is its lit face (2), not the as heavy dim component (1)
@@ -234,7 +234,7 @@ def test_black_and_white_rendered_white_rims_are_white_and_black_has_no_deep_flo
             (0.096, (0.0, 0.0, -0.825), (*s, 0.321)),
             (0.140, (0.0, 0.0, -0.336), (*s, 0.172))]
     means, covs, weights, x = _mixture_sample(rows)
-    classes, _, _, _, _, dark = _label_components(means, covs, weights, None, x)
+    classes, _, _, _, _, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[3] == classes[4] == classes[5] != 0
     assert classes[2] not in (0, classes[5]) and classes[0] == classes[1] == 0
     assert dark is not None and dark[0] == classes[2]
