@@ -221,7 +221,8 @@ def test_black_and_white_rendered_white_rims_are_white_and_black_has_no_deep_flo
     # The mixture fitted to twin.render's black-and-white photograph ("left" pattern, fit
     # seed 0): a floor (0), the flat void (1), black as one broad component holding its lit
     # faces, its rims and the dim layer of white beads behind (2), white's shaded rims (3,
-    # 1.26 below its core, a third of the cores' gap 3.78), its mid shading (4) and lit faces
+    # 1.26 below its core, nearer white's core than black's:
+    # white, cut at the light floor halfway between the cores), its mid shading (4) and lit faces
     # (5). White's rims were neither (a quarter of the gap: -0.009 in I_s), and black's
     # minimum-error floor (-5.43) took the layer behind beside black beads for their rims.
     from rockrotate.segment import EPS, SHADE_RANGE, _label_components, _srgb_to_linear
