@@ -191,8 +191,11 @@ class ColourModel:
     dark_floor : (int, float, float) or None
         ``(label, floor, core_w)`` of the darker colour when it is dark: hues too alike (e.g.
         black and white; pixels between its floor, a minimum-error threshold against the
-        shadow below but no deeper than ``SHADE_RANGE`` below the colour's mean brightness,
-        and its core brightness are that colour), or two hues whose cores lie
+        shadow below but no deeper than ``SHADE_RANGE`` below the mean brightness of its
+        components and those below its core within their reach, and its lit brightness
+        ``core_w``, where its components' summed density stops rising above its core, are
+        that colour, its components below the core too, cut at the floor bin by bin), or
+        two hues whose cores lie
         ``DARK_GAP`` or more apart in brightness (black and cream; the floor is its shade
         floor). Its pixels dimmer than its lit faces, and the bright "neither" ones, are then
         decided by their surroundings (the dark-disc rule, :func:`_flag_dim_dark`).
@@ -201,8 +204,9 @@ class ColourModel:
         (about half a small bead's radius, from the bead sizes); None: the default.
     light_floor : (int, float) or None
         ``(label, floor)`` of the lighter colour when the hues are too alike (black and
-        white): its pixels below ``floor``, halfway in log brightness between the two
-        colours' cores, are neither (blends with the darker colour, the layer behind).
+        white): its pixels below ``floor``, halfway in log brightness between its core and
+        the darker colour's lit brightness (``dark_floor``'s ``core_w``), are neither
+        (blends with the darker colour, the layer behind).
     """
 
     means: tuple
@@ -862,7 +866,9 @@ def _label_components(means, covs, weights, colors, x=None):
     (a highlight). Darker ones (shadowed beads behind, voids) and ones between two bead
     colours of the same chromaticity (e.g. a grey between black and white beads) are neither,
     except that with one hue for both a component nearer the lighter core in brightness is
-    the lighter colour's, down to its light floor halfway to the darker core.
+    the lighter colour's, down to its light floor halfway to the darker colour's lit
+    brightness, and one below the darker core is the darker colour's, down to its dark
+    floor (both cut bin by bin in the look-up table).
 
     Returns ``(classes, hex_a, hex_b, shade_floors, cores, dark_floor, light_floor)``
     (:class:`ColourModel`'s fields of those names).
@@ -976,6 +982,7 @@ def _label_components(means, covs, weights, colors, x=None):
     classes[cores[0]] = 1
     classes[cores[1]] = 2
     brightest = max(m1[2], m2[2])
+    deep: list[int] = []
     for k in range(means.shape[0]):
         if k in cores[0] or k in cores[1] or flat[k]:
             continue
@@ -1001,11 +1008,21 @@ def _label_components(means, covs, weights, colors, x=None):
         elif same_hue and means[k][2] > brightest and m_near[2] == brightest or (
                 distinct and same_hue and means[k][2] > brightest):
             classes[k] = near + 1
+        elif same_hue and not distinct and means[k][2] < m_near[2]:
+            deep.append(k)   # below the darker core: its own once its dark floor cuts it
     lit1 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 1])
     lit2 = _lit_colour(means, weights, [k for k in range(len(classes)) if classes[k] == 2])
     floors = None
     dark = None
-    light = None if distinct else (1 if m1[2] > m2[2] else 2, float(brightest - 0.5 * abs(gap)))
+    light = None
+    if not distinct:
+        kd = k1 if means[k1][2] < means[k2][2] else k2
+        kb = k2 if kd == k1 else k1
+        # the darker colour's lit brightness: its components' summed density climbed from
+        # its core towards brighter, whichever way the fit split it
+        own = np.flatnonzero(classes == classes[kd])
+        wd, wb = _density_crest(means, covs, weights, own, means[kd][2]), means[kb][2]
+        light = (int(classes[kb]), float(0.5 * (wd + wb)))
     if distinct:
         floors = _shade_floors(x, means, covs, weights, classes, k1, k2, flat)
         kd = k1 if means[k1][2] < means[k2][2] else k2
@@ -1014,22 +1031,31 @@ def _label_components(means, covs, weights, colors, x=None):
             # is as dark as its shading, so its dim pixels need a dark bead's disc
             dark = (int(classes[kd]), float(floors[int(classes[kd]) - 1]), float(means[kd][2]))
     elif x is not None:
-        kd = k1 if means[k1][2] < means[k2][2] else k2
-        kb = k2 if kd == k1 else k1
-        wd, wb = means[kd][2], means[kb][2]
         below = x[x[:, 2] < 0.5 * (wd + wb), 2]
         t = _minimum_error_threshold(below, wd - 3.0, wd + 0.5 * SHADE_RANGE)
         if t is not None and t < wd:
             # the fit splits a dark colour over one to three components (lit faces; rims
-            # together with the layer behind as dark), differently from seed to seed, but the
-            # weighted mean of its class holds still: few of its bead pixels lie more than its
-            # shading's range below that (blurred rims: the painter's black loses up to 0.008
-            # of fraction_a), the layer behind and voids do, and a floor deeper than that let
-            # their pixels beside a dark bead count as its rim (twin.render's white beads
-            # behind, 12 % bright, beside black ones)
-            own = classes == classes[kd]
-            mean_d = float(np.average(means[own, 2], weights=weights[own]))
+            # together with the layer behind as dark), differently from seed to seed (twin
+            # black beads: one component at -3.81 and one of rims and the layer behind at
+            # -4.53, 0.72 below, or a narrow lit one at -3.77 and a broad one at -4.21
+            # holding both: the heavier broad one, as the core, put the lit-face threshold
+            # 0.4 low, I_s -0.024), but the crest of its components' density above its core
+            # (``wd``) and the weighted mean of its components together with those below
+            # within chaining reach (:func:`_colour_clusters`) hold still: few of its bead
+            # pixels lie more than its shading's range below that mean (blurred rims: the
+            # painter's black loses up to 0.008 of fraction_a), the layer behind and voids
+            # do, and a floor deeper than that let their pixels beside a dark bead count as
+            # its rim (twin.render's white beads behind, 12 % bright, beside black ones).
+            # Every component below its core is the colour's down to that floor, bin by bin
+            # (the painter's noisy black: its main body 0.61 below a lit component, just past
+            # SHADE_RANGE, was neither: fraction_a -0.122)
+            sd_w = np.sqrt(covs[:, 2, 2])
+            near = [k for k in deep if means[kd][2] - means[k][2]
+                    < max(SHADE_RANGE, 2.0 * min(sd_w[k], sd_w[kd]))]
+            body = [*own, *near]
+            mean_d = float(np.average(means[body, 2], weights=weights[body]))
             dark = (int(classes[kd]), max(float(t), mean_d - SHADE_RANGE), float(wd))
+            classes[deep] = classes[kd]
     core_pair = (k1, k2) if distinct else None
     if colors is not None and not _match_pinned(lit1, lit2, *colors):
         classes = np.where(classes == 0, 0, 3 - classes)
@@ -1040,6 +1066,18 @@ def _label_components(means, covs, weights, colors, x=None):
         light = None if light is None else (3 - light[0], light[1])
     return (classes, _hex(lit1), _hex(lit2), (None if floors is None else tuple(floors)),
             core_pair, dark, light)
+
+
+def _density_crest(means, covs, weights, members, start, step=0.01) -> float:
+    """Where the members' summed brightness density (``w``) stops rising, climbed from
+    ``start`` towards brighter on a ``step`` grid [log brightness]."""
+    members = np.asarray(members, dtype=np.int64)
+    mu = means[members, 2]
+    sd = np.sqrt(covs[members, 2, 2])
+    grid = np.arange(start, max(start, (mu + 4 * sd).max()) + step, step)
+    density = (weights[members] / sd * np.exp(-0.5 * ((grid[:, None] - mu) / sd) ** 2)).sum(1)
+    rise = np.flatnonzero(np.diff(density) <= 0)
+    return float(grid[rise[0] if rise.size else -1])
 
 
 def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float | None:

@@ -47,30 +47,18 @@ def test_large_black_beads_below_white_ones_at_every_fit_seed(pattern):
     assert max(abs(e) for e in errors.values()) <= HARD_MAX, errors
 
 
-#: measured 2026-12-14 (max |dI_s| over the four patterns and fit seeds 0-5, and where).
-#: black_white: black's lit faces (w -3.77, 0.08 of the pixels) and a broad component of
-#: its shading and the layer behind (-4.21, 0.29) from fit seed 4 on "left": the broad one is
-#: black's core, its lit-face threshold 0.4 lower than from seeds 3 and 5, and the layer
-#: behind's specular spots beside black beads pass as black lit faces (-0.0239; seeds 0-3
-#: and 5: <= 0.0151). A deterministic start (Var-Part) reads every setting within 0.011
-#: but costs the painter's noisy dark colours fraction_a 0.032 (session 8 findings,
-#: /tmp/s5/bw_findings.md). white_black read -0.0201 from fit seed 1 on "left" while white's
-#: shading was a component's all-or-nothing (now the light floor, bin by bin: <= 0.0073).
-#: Each known failure carries a ceiling just above its measured error, as in
-#: test_twin_photographs.
-KNOWN_FAILURES = {
-    "black_white": (0.025, "fit seed 4 on 'left': black's core is its broad shading component"),
-}
-
-
+# Measured 2026-12-14 (max |dI_s| over the four patterns and fit seeds 0-5): black_white
+# 0.0170, white_black 0.0071, cream_black 0.0163. black_white read -0.0239 from fit seed 4
+# on "left" while black's core was whichever component the fit made heaviest (a narrow lit
+# one at w -3.77, 0.08 of the pixels, beside a broad one of its shading and the layer behind
+# at -4.21, 0.29: the broad one put the lit-face threshold 0.4 low and the layer behind's
+# specular spots passed as black lit faces); now black's lit brightness is where its density
+# stops rising above its core, and its floor the mean of its components and those just below
+# (-0.0089). white_black read -0.0201 from fit seed 1 on "left" while white's shading was a
+# component's all-or-nothing (now the light floor, bin by bin).
 @pytest.mark.slow
 @pytest.mark.parametrize("camera", ["black_white", "white_black", "cream_black"])
 def test_dark_and_light_colours_at_every_fit_seed(camera):
     errors = {pattern: _errors(camera, pattern) for pattern in PATTERNS}
     worst = max(abs(e) for per_seed in errors.values() for e in per_seed.values())
-    if camera in KNOWN_FAILURES:
-        ceiling, reason = KNOWN_FAILURES[camera]
-        assert worst <= ceiling, f"known failure got worse: {errors} (ceiling {ceiling})"
-        assert worst > HARD_MAX, f"{camera} now meets the gate: remove it from KNOWN_FAILURES"
-        pytest.xfail(f"{reason}; now {worst:.4f}")
     assert worst <= HARD_MAX, errors

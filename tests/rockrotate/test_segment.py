@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from rockrotate.errors import RockrotateError
-from rockrotate.segment import (ColourModel, _minimum_error_threshold, _noise_levels,
-                                _noise_spread, calibrate, features, lookup_table, parse_colors)
+from rockrotate.segment import (SHADE_RANGE, ColourModel, _minimum_error_threshold,
+                                _noise_levels, _noise_spread, calibrate, features, lookup_table,
+                                parse_colors)
 
 TUBE = dict(length_px=800, height_px=200)
 
@@ -153,8 +154,9 @@ def test_a_light_colours_shading_component_is_that_colour_for_a_same_hue_pair(rn
                                                                            axis2=2))[pick]
     classes, _, _, floors, cores, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[5] == classes[1] != 0 and classes[2] not in (0, classes[1])
-    assert classes[4] == 0 and classes[0] == 0
-    assert floors is None and cores is None and dark[0] == classes[2]
+    assert classes[4] == 0 and floors is None and cores is None and dark[0] == classes[2]
+    # the shadow below black (0) is black's down to its dark floor only: it lies below that
+    assert classes[0] in (0, classes[2]) and dark[1] > means[0, 2] + SHADE_RANGE
 
 
 def test_a_dark_noisy_void_cluster_does_not_take_a_bead_colours_place(rng):
@@ -418,10 +420,14 @@ def test_a_second_colour_of_the_first_ones_hue_is_its_lit_component(rng):
                                                          _draw(rng, means, covs, weights))
     assert classes[0] == classes[1] != 0
     assert classes[2] == 3 - classes[0]
-    assert classes[3] == classes[5] == 0
-    # the dark colour's core is its lit component; white ends halfway down to it
-    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.75)
-    assert light == (classes[0], pytest.approx(0.5 * (-0.42 - 3.75)))
+    assert classes[3] == 0 and classes[5] in (0, classes[2])
+    # the dark colour's brightness is its lit component's (the mode of its density, within
+    # a w bin of the lighter colour's floor, 0.09); white ends halfway down to it; the layer
+    # behind (5) lies below black's dark floor
+    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.75,
+                                                                                   abs=0.09)
+    assert light == (classes[0], pytest.approx(0.5 * (-0.42 + dark[2])))
+    assert dark[1] > means[5, 2] + SHADE_RANGE
 
 
 def test_the_lighter_of_one_hue_ends_halfway_to_the_darker_bin_by_bin(rng):
@@ -447,7 +453,7 @@ def test_the_lighter_of_one_hue_ends_halfway_to_the_darker_bin_by_bin(rng):
         classes, hex_a, hex_b, floors, cores, dark, light = _label_components(
             means, covs, weights, None, _draw(rng, means, covs, weights))
         assert classes[1] == classes[0] != 0 and light[0] == classes[0]
-        assert light[1] == pytest.approx(0.5 * (-0.47 - 3.75))
+        assert light[1] == pytest.approx(0.5 * (-0.47 + dark[2]))
         model = ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
                                         colour_b=hex_b, shade_floor=floors, cores=cores,
                                         dark_floor=dark, light_floor=light)
@@ -459,4 +465,51 @@ def test_the_lighter_of_one_hue_ends_halfway_to_the_darker_bin_by_bin(rng):
         assert not np.any(grey[centres < light[1]] == light[0])
         tables.append(grey)
     # the grey axis reads the same from both fits
+    assert np.mean(tables[0] == tables[1]) >= 0.95
+
+
+def test_the_darker_of_one_hue_reads_alike_however_the_fit_splits_it(rng):
+    # Small black beads over large white ones, twin-rendered ("left" pattern), fitted from
+    # seeds 3 and 4: white (0, its shading 1), the flat void (3) and the layer behind (5);
+    # black as one component (2) beside one of its rims and the layer behind, 0.72 below
+    # (4), or as a narrow lit component (2) and a heavier broad one (4) holding both. Taken
+    # as black's core, the broad one put black's lit-face threshold and floor 0.3-0.4 lower
+    # (I_s -0.024 against -0.001). Black's lit brightness is where its density stops rising
+    # above its core, its floor from the mean of its components and those just below, the
+    # components below its core are black's down to that floor: both fits read alike.
+    from rockrotate.segment import LIT_ABOVE_CORE, W_LO, _label_components
+
+    fits = [[(0.185, (0.0, 0.0, -0.42), (0.045, 0.045, 0.234)),
+             (0.100, (0.0, 0.0, -1.27), (0.045, 0.045, 0.596)),
+             (0.215, (0.0, 0.0, -3.81), (0.045, 0.045, 0.364)),
+             (0.228, (0.07, -0.12, -4.27), (0.045, 0.047, 0.045)),
+             (0.156, (0.0, 0.0, -4.53), (0.045, 0.045, 0.383)),
+             (0.117, (0.0, 0.0, -6.03), (0.045, 0.045, 0.138))],
+            [(0.171, (0.0, 0.0, -0.39), (0.045, 0.045, 0.213)),
+             (0.109, (0.0, 0.0, -1.15), (0.045, 0.045, 0.522)),
+             (0.082, (0.0, 0.0, -3.77), (0.045, 0.045, 0.171)),
+             (0.230, (0.07, -0.12, -4.28), (0.046, 0.048, 0.045)),
+             (0.294, (0.0, 0.0, -4.21), (0.045, 0.045, 0.580)),
+             (0.114, (0.0, 0.0, -6.04), (0.045, 0.045, 0.129))]]
+    darks, tables = [], []
+    for rows in fits:
+        means, covs, weights = _mixture(rows)
+        classes, hex_a, hex_b, floors, cores, dark, light = _label_components(
+            means, covs, weights, None, _draw(rng, means, covs, weights, n=20000))
+        assert classes[0] == classes[1] != 0 and classes[3] == 0
+        assert classes[2] == classes[4] == classes[5] == 3 - classes[0] == dark[0]
+        assert light == (classes[0], pytest.approx(0.5 * (means[0, 2] + dark[2])))
+        model = ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
+                                        colour_b=hex_b, shade_floor=floors, cores=cores,
+                                        dark_floor=dark, light_floor=light)
+        lut, axes = lookup_table(model)
+        centres = W_LO + (np.arange(lut.shape[2]) + 0.5) / axes[3]
+        grey = lut[lut.shape[0] // 2, lut.shape[1] // 2] & 3    # u = 0: the hue of both
+        assert not np.any(grey[centres < dark[1]] == dark[0])   # the layer behind: neither
+        darks.append(dark)
+        tables.append(grey)
+    # the lit-face threshold moves less than its own margin above the core, the floor less
+    # than a w bin (0.09), and the grey axis reads the same from both fits
+    assert abs(darks[0][2] - darks[1][2]) < LIT_ABOVE_CORE
+    assert abs(darks[0][1] - darks[1][1]) < 1.0 / axes[3]
     assert np.mean(tables[0] == tables[1]) >= 0.95

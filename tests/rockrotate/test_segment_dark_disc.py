@@ -142,9 +142,11 @@ def test_black_and_white_stay_two_colours_when_white_splits_over_two_clusters():
     means, covs, weights, x = _mixture_sample(rows)
     classes, _, _, _, _, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[4] == classes[5] != 0 and classes[2] not in (0, classes[5])
-    assert classes[0] == 0
-    # black's core is its lit face (2), not the as heavy dim component (1)
-    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.862)
+    # black's brightness is its lit face's (2), not the as heavy dim component's (1); the
+    # layer behind (0) is black's at most below its dark floor (neither in the table)
+    assert dark is not None and dark[0] == classes[2] and dark[2] == pytest.approx(-3.862,
+                                                                                   abs=0.02)
+    assert classes[0] in (0, classes[2]) and dark[1] > means[0, 2] + 1.0
 
 
 RIM = 160     # a white bead's shaded rim, and a highlight on a black bead as bright
@@ -237,13 +239,13 @@ def test_black_and_white_rendered_white_rims_are_white_and_black_has_no_deep_flo
     means, covs, weights, x = _mixture_sample(rows)
     classes, _, _, _, _, dark, _ = _label_components(means, covs, weights, None, x)
     assert classes[3] == classes[4] == classes[5] != 0
-    assert classes[2] not in (0, classes[5]) and classes[0] == classes[1] == 0
-    assert dark is not None and dark[0] == classes[2]
-    # the floor: no deeper than black's shading range below its mean, so above the layer
-    # behind's darker half (sRGB 20 and less: white at 12 %, shaded), below black's rim lit
-    # by the ambient light alone (46 x 0.5 = sRGB 23)
+    assert classes[2] not in (0, classes[5]) and classes[1] == 0
+    assert dark is not None and dark[0] == classes[2] and classes[0] in (0, classes[2])
+    # the floor: no deeper than black's shading range below its brightness, so above the
+    # layer behind's darker half (sRGB 20 and less: white at 12 %, shaded), below black's
+    # rim lit by the ambient light alone (46 x 0.5 = sRGB 23)
     def w(srgb):
         return float(np.log(_srgb_to_linear(srgb / 255.0) + EPS))
 
-    assert dark[1] >= -4.115 - SHADE_RANGE - 1e-9
+    assert dark[1] >= dark[2] - SHADE_RANGE - 1e-9 and dark[1] > means[0, 2] + 1.0
     assert w(20) < dark[1] < w(23)
