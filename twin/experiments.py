@@ -782,8 +782,21 @@ def render_profile(profile, spec: ExperimentSpec, *, camera, seed: int, rock: in
 
 #: Solid volume fraction of a settled bed of the mixture [-], for :attr:`TubeConfig.depth`.
 BED_SOLID_FRACTION = 0.6
-#: Pours before :func:`_poured_fill` gives up.
-MAX_POURS = 8
+#: Default bed of the tube rung: poured to this fraction of the tube side [-]
+#: (:attr:`TubeConfig.depth`). The paper fills its tubes partly with the 1:1 mixture, to a flow
+#: height of about 1.8 cm, the tube's side, and the bed must still flow when rocked and fall
+#: across the tube when turned: as deep as the tube allows with room to dilate, as the periodic
+#: rung's bed (``PeriodicConfig.fill`` 0.8). 0.7 is as deep as the pours reliably reach for
+#: Table I's pairs in the 1.8 cm tube (at 0.8 the settled bed, looser than
+#: :data:`BED_SOLID_FRACTION` near the walls, leaves 2-27 beads of 3/4 mm and of some 3/5 mm
+#: seeds unpoured). It covers the wall: rockrotate finds the tube and measures every photograph
+#: (a one-packing bed, ~0.1 of the side, cannot be analysed; a half-full one leaves an empty
+#: top that misleads rockrotate's tube finder, see benchmarks/README.md).
+DEFAULT_DEPTH = 0.7
+#: Pours before :func:`_poured_fill` gives up (Table I's pairs take 5-7 at DEFAULT_DEPTH).
+MAX_POURS = 12
+#: Random placements a pour tries at least, per species still to pour (:func:`_pour_beads`).
+MIN_POUR_TRIES = 20000
 #: Settled beads in contact overlap by up to this fraction of their radius when new beads
 #: are placed around them (:func:`_pour_beads`) [-].
 _CONTACT_OVERLAP = 0.05
@@ -800,13 +813,14 @@ class TubeConfig:
     restitution : float
         Normal coefficient of restitution of the beads [-].
     fill : float
-        Fraction of the engine's packing sites the beads take, in (0, 1] (1:1 by volume):
-        one packing of the whole tube, which settles to a bed about a tenth of the tube side
-        deep at 0.5 (the engine's cubic sites hold one bead each). Unused with ``depth``.
+        With ``depth`` None only: the fraction of the engine's packing sites the beads take,
+        in (0, 1] (1:1 by volume): one packing of the whole tube, which settles to a bed
+        about a tenth of the tube side deep at 0.5 (the engine's cubic sites hold one bead
+        each), too shallow for rockrotate to find the tube in the photographs.
     depth : float or None
-        Pour the fill instead (:func:`_poured_fill`): the beads whose solid volume fills
-        ``depth`` of the tube side at :data:`BED_SOLID_FRACTION`, at the spec's
-        concentration, in (0, 1); None: one packing of ``fill`` of the sites.
+        Pour the fill (:func:`_poured_fill`): the beads whose solid volume fills ``depth``
+        of the tube side at :data:`BED_SOLID_FRACTION`, at the spec's concentration, in
+        (0, 1) (default :data:`DEFAULT_DEPTH`); None: one packing of ``fill`` of the sites.
     threads : int
         Engine threads.
     check_interval : float
@@ -816,7 +830,7 @@ class TubeConfig:
     youngs_modulus: float = 3e7
     restitution: float = 0.5
     fill: float = 0.5
-    depth: float | None = None
+    depth: float | None = DEFAULT_DEPTH
     threads: int = 2
     check_interval: float = 0.02
 
@@ -830,6 +844,26 @@ class TubeConfig:
         _check("threads", self.threads, isinstance(self.threads, int) and self.threads >= 1,
                "an integer >= 1")
         _check("check_interval", self.check_interval, self.check_interval > 0, "> 0 s")
+
+
+def require_tube_bed(fidelity: str, *, depth: float | None = None,
+                     fill: float | None = None) -> None:
+    """Refuse ``--depth`` (a poured bed) at any rung but the tube's, and ``--depth``
+    together with the tube rung's ``--fill`` (one packing of the sites)."""
+    if depth is not None and fidelity != "tube":
+        raise SimulationError(f"--depth {depth:g}: only the tube rung pours its fill "
+                              f"(--fidelity tube), not the {fidelity} rung")
+    if depth is not None and fill is not None:
+        raise SimulationError(f"--depth {depth:g} with --fill {fill:g}: the tube rung either "
+                              "pours its bed to --depth or takes one packing of --fill of "
+                              "its sites, not both")
+
+
+def tube_bed(config: TubeConfig) -> str:
+    """How ``config`` fills the tube, in words (for verdict.json's source)."""
+    if config.depth is None:
+        return f"one packing of {config.fill:g} of the sites"
+    return f"bed poured to {config.depth:g} of the side"
 
 
 def _tube_scene(spec: ExperimentSpec, tube, materials, fill: float, seed: int):
@@ -883,7 +917,8 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
                     camera=None, progress=None) -> dict:
     """Both trials in the closed tube (DEM), photographed after every rock, into EXP.
 
-    The random packing first settles in the level, unturned tube (:func:`_settled_fill`,
+    The fill (by default poured to :data:`DEFAULT_DEPTH` of the side, see
+    :class:`TubeConfig`) first settles in the level, unturned tube (:func:`_settled_fill`,
     checkpointed as ``EXP/checkpoints/fill.npz``); its photograph from the unturned wall goes
     to ``EXP/fill/`` with its label image, whose I_s is the mixed level that "segregated" asks
     the control to rise above (``rockrotate.config.VerdictRules``). Each trial starts from
@@ -968,7 +1003,8 @@ def tube_experiment(spec: ExperimentSpec, out, *, tube_config: TubeConfig = Tube
     verdict = {**classify_series(table, rules=VerdictRules(mixed_level=mixed_level)).to_dict(),
                "experiment": spec.experiment_metadata(), "mixed_level": mixed_level,
                "fill": fill_record,
-               "source": "label images of the rendered photographs (tube rung)"}
+               "source": "label images of the rendered photographs (tube rung, "
+                         f"{tube_bed(tube_config)})"}
     return write_finished(out, spec, table, verdict, toml)
 
 
@@ -1074,7 +1110,9 @@ def _pour_beads(bed, bed_radii, left, radii_of, lo, hi, rng, attempts_per_bead: 
     fraction of each species' ``left`` count is kept. Returns (centres (K, 3) [m], species
     (K,) int64), species 0 small, 1 large.
     """
-    tries = attempts_per_bead * left
+    # At least MIN_POUR_TRIES tries of each species still to pour: the last few large beads
+    # fit only in the rare pockets of a deep bed's surface.
+    tries = np.where(left > 0, np.maximum(attempts_per_bead * left, MIN_POUR_TRIES), 0)
     species = np.repeat(np.array([1, 0]), [tries[1], tries[0]])
     centres = lo + rng.random((species.size, 3)) * (hi - lo)
     # The bed's beads, shrunk by their contact overlaps, are accepted first; the new beads,
@@ -1098,7 +1136,9 @@ def _pour_beads(bed, bed_radii, left, radii_of, lo, hi, rng, attempts_per_bead: 
     new = accepted[len(bed):]
     fits = np.array([np.count_nonzero(new & (species == k)) for k in (0, 1)])
     fraction = min(1.0, float(np.min(fits[left > 0] / left[left > 0])))
-    keep = np.floor(fraction * left + 1e-9).astype(np.int64)
+    # Rounded up: each species that fits gives at least one bead, so the few large beads
+    # are not the last left over, to be poured into a gap above a deep bed they cannot fit.
+    keep = np.ceil(fraction * left - 1e-9).astype(np.int64)
     if keep.sum() == 0:
         keep = np.minimum(fits, left)
     chosen = np.concatenate([np.flatnonzero(new & (species == k))[:keep[k]] for k in (0, 1)])

@@ -1,5 +1,8 @@
-"""The tube rung's settled fill: its photograph, its label image, the verdict's mixed level,
-and resume after a kill (a tiny tube: 61 beads of 2/3 mm, one rock per trial, E = 1 MPa)."""
+"""The tube rung's bed: poured (to 0.7 of the side by default), its photograph, its label
+image, the verdict's mixed level, what rockrotate measures of it, and resume after a kill (a
+tiny tube: 2/3 mm beads, 3 x 1 x 1 cm, one rock per trial, E = 1 MPa); the one-packing bed on
+request; the default bed of the paper's 3/5 mm beads measured by rockrotate within the closed
+loop's 0.02 (slow)."""
 import json
 import shutil
 
@@ -10,11 +13,12 @@ import pytest
 from rockrotate.grid import cell_counts
 from rockrotate.io.experiment import find_fill_images, find_images
 from rockrotate.mixing import intensity_of_segregation
-from twin.experiments import ExperimentSpec, TubeConfig, tube_experiment
+from twin.experiments import DEFAULT_DEPTH, ExperimentSpec, TubeConfig, tube_experiment
 
 SPEC = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.0, rocks=1,
                       fidelity="tube", seed=2)
-CONFIG = TubeConfig(youngs_modulus=1e6, fill=0.8, threads=1)
+CONFIG = TubeConfig(youngs_modulus=1e6, threads=1)  # the default bed
+PACKED = TubeConfig(youngs_modulus=1e6, fill=0.8, depth=None, threads=1)  # one packing
 
 
 @pytest.fixture(scope="module")
@@ -28,17 +32,24 @@ def _files(folder):
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def test_fill_is_photographed_settled_and_sets_the_verdicts_mixed_level(tiny_run):
+def _fill_labels(exp):
+    return cv2.imread(str(exp / "truth" / "labels" / "fill" / "fill.png"), cv2.IMREAD_UNCHANGED)
+
+
+def _settled(checkpoints):
     from twin.engine import Simulation
-    from twin.experiments import _tube_scene
-    from twin.config import Material, Tube
-    from twin.units import CM
+
+    return Simulation.load_checkpoint(checkpoints / "fill.npz",
+                                      gravity=np.array([0.0, 0.0, -9.80665]))
+
+
+def test_the_bed_is_poured_settled_and_sets_the_mixed_level(tiny_run):
+    from twin.periodic import bead_counts
 
     exp, verdict = tiny_run
     assert [p.name for p in find_fill_images(exp)] == ["fill.jpg"]
     assert len(find_images(exp).images) == 2
-    labels = cv2.imread(str(exp / "truth" / "labels" / "fill" / "fill.png"),
-                        cv2.IMREAD_UNCHANGED)
+    labels = _fill_labels(exp)
     assert cv2.imread(str(exp / "fill" / "fill.jpg")) is not None
     assert labels.shape == (50, 150)  # the 1 x 3 cm wall at 5 px/mm
     truth = intensity_of_segregation(*cell_counts(labels, (4, 20)))
@@ -47,34 +58,39 @@ def test_fill_is_photographed_settled_and_sets_the_verdicts_mixed_level(tiny_run
     assert stored["mixed_level"] == verdict["mixed_level"] == truth
     assert stored["rules"]["mixed_level"] == truth
     assert 0.0 < truth < 1.0 and set(np.unique(labels)) == {0, 1, 2}
-    # Settled by the protocol's kinetic-energy criterion, not by its time cap.
+    assert stored["source"] == ("label images of the rendered photographs (tube rung, bed "
+                                "poured to 0.7 of the side)")
+    # Poured in several pours, each settled by the protocol's kinetic-energy criterion.
     protocol = SPEC.protocol()
     fill = stored["fill"]
-    assert fill["settled"] is True
+    assert fill["settled"] is True and fill["pours"] >= 2
     assert fill["kinetic_energy_per_mass"] < protocol.settle_kinetic_energy
-    assert protocol.settle_min_time <= fill["time"] < protocol.settle_max_time
-    # The beads fell under -z: the settled fill lies lower than the random packing it
-    # started from, and both trials' first photographs start from it (identical truth).
-    tube = Tube(length=SPEC.length_cm * CM, side=SPEC.height_cm * CM)
-    bead = Material(restitution=CONFIG.restitution, youngs_modulus=CONFIG.youngs_modulus)
-    packing = _tube_scene(SPEC, tube, [bead, bead], CONFIG.fill, SPEC.seed)
-    settled = Simulation.load_checkpoint(exp / "checkpoints" / "fill.npz",
-                                         gravity=np.array([0.0, 0.0, -9.80665]))
-    assert settled.n == len(packing.radii) == 61
-    drop = packing.positions[:, 2].mean() - settled.positions[:, 2].mean()
-    assert drop > 0.5 * SPEC.large_mm * 1e-3, drop
+    assert fill["time"] >= fill["pours"] * protocol.settle_min_time
+    # Every bead of the bed at 1:1 by volume, and the bed that deep: its top bead above
+    # DEFAULT_DEPTH of the side, its beads covering at least 60 % of the wall up there
+    # (a square layer of spheres against a plane covers pi/4).
+    side = SPEC.height_cm * 1e-2
+    volume = 0.6 * DEFAULT_DEPTH * SPEC.length_cm * 1e-2 * side ** 2
+    counts = bead_counts(small_diameter=2e-3, large_diameter=3e-3, concentration=0.5,
+                         volume=volume)
+    settled = _settled(exp / "checkpoints")
+    assert np.bincount(settled.species, minlength=2).tolist() == list(counts)
+    assert (settled.positions[:, 2] + settled.radii).max() + 0.5 * side > DEFAULT_DEPTH * side
+    assert np.count_nonzero(labels) > 0.6 * DEFAULT_DEPTH * labels.size
+    # Both trials' first photographs start from the settled bed (identical truth).
     first = [(exp / "truth" / "labels" / t / "right" / "step_000.png").read_bytes()
              for t in ("rock_rotate", "control")]
     assert first[0] == first[1]
 
 
-def test_rockrotate_analyze_reads_the_fill_as_the_mixed_level(tiny_run, tmp_path):
+def test_rockrotate_analyze_finds_the_tube_and_reads_the_fill(tiny_run):
     from rockrotate.config import AnalysisConfig
     from rockrotate.pipeline import analyze_experiment
 
     exp, verdict = tiny_run
     result = analyze_experiment(exp, AnalysisConfig(progress=False, workers=1))
     assert result.fill["images"] == [str(exp / "fill" / "fill.jpg")]
+    assert result.fill["errors"] == [] and result.measurements["error"].isna().all()
     # The issue's closed-loop tolerance on one photograph's I_s.
     assert result.fill["mixed_level"] == pytest.approx(verdict["mixed_level"], abs=0.02)
 
@@ -93,10 +109,14 @@ def test_resume_after_a_kill_gives_identical_files(tiny_run, tmp_path):
         (killed / name).unlink()
     tube_experiment(SPEC, killed, tube_config=CONFIG)
     assert _files(killed) == before
-    # Killed during the settle (nothing on disk): the same seed gives the same folder.
-    fresh = tmp_path / "fresh"
+
+
+@pytest.mark.slow
+def test_killed_during_the_pours_the_same_seed_gives_the_same_folder(tiny_run, tmp_path):
+    exp, _ = tiny_run
+    fresh = tmp_path / "fresh"  # nothing on disk
     tube_experiment(SPEC, fresh, tube_config=CONFIG)
-    assert _files(fresh) == before
+    assert _files(fresh) == _files(exp)
 
 
 def test_a_pour_clears_the_bed_walls_and_itself_and_keeps_the_mixture():
@@ -125,53 +145,105 @@ def test_a_pour_clears_the_bed_walls_and_itself_and_keeps_the_mixture():
     assert 2 * 1.5e-3 - 2.9e-3 < _CONTACT_OVERLAP * 2 * 1.5e-3
 
 
-def test_tube_config_depth_is_validated():
+def test_the_last_large_bead_finds_the_one_pocket_it_fits():
+    # A box 3.16 mm high holds a 3 mm bead (grown by the pour's 5 % margin: 3.15 mm) only
+    # with its centre in a 0.01 mm band: 0.3 % of the tries. 40 tries a bead (the per-bead
+    # rate) place it one time in eight; the pour's MIN_POUR_TRIES (20000) every time.
+    from twin.experiments import MIN_POUR_TRIES, _pour_beads
+
+    assert MIN_POUR_TRIES >= 20000
+    lo, hi = np.array([0.0, -0.005, -1.58e-3]), np.array([0.03, 0.005, 1.58e-3])
+    radii_of = np.array([1.0e-3, 1.5e-3])
+    for seed in range(5):
+        centres, species = _pour_beads(np.zeros((0, 3)), np.zeros(0), np.array([0, 1]),
+                                       radii_of, lo, hi, np.random.default_rng(seed))
+        assert species.tolist() == [1] and abs(centres[0, 2]) <= 0.005e-3 + 1e-12
+
+
+def test_tube_config_bed_is_validated():
     from twin.errors import SimulationError
 
-    assert TubeConfig(depth=0.6).depth == 0.6
+    assert TubeConfig().depth == DEFAULT_DEPTH == 0.7 and TubeConfig(depth=None).depth is None
     for bad in (0.0, 1.0, float("nan"), -0.2):
         with pytest.raises(SimulationError, match=r"^depth must be None or in \(0, 1\)"):
             TubeConfig(depth=bad)
 
 
-@pytest.mark.slow
-def test_a_poured_fill_is_deep_mixed_and_rockrotate_measures_it(tmp_path):
-    # 60 % of the side poured (167 beads in 5 pours): the bed covers half the wall, so
-    # rockrotate finds the tube and measures the fill (on a one-packing fill of a 10 cm tube,
-    # a tenth of the wall, it finds no bead-filled tube). At 2 mm beads of 10 px its I_s is
-    # 0.31 against the label image's 0.39: the closed loop's 0.02 needs more pixels a bead.
-    from rockrotate.config import AnalysisConfig
-    from rockrotate.pipeline import analyze_experiment
-    from twin.engine import Simulation
+def test_the_one_packing_bed_on_request_settles_shallow(tmp_path):
+    # TubeConfig(depth=None): one packing of ``fill`` of the engine's sites, settled in the
+    # level tube: 61 beads, lower than the packing they started from, one settle.
+    from twin.config import Material, Tube
+    from twin.experiments import _settled_fill, _tube_scene
+    from twin.units import CM
 
-    config = TubeConfig(youngs_modulus=1e6, depth=0.6, threads=1)
-    exp = tmp_path / "exp"
-    verdict = tube_experiment(SPEC, exp, tube_config=config)
-    assert verdict["fill"]["settled"] is True and verdict["fill"]["pours"] >= 2
-    settled = Simulation.load_checkpoint(exp / "checkpoints" / "fill.npz",
-                                         gravity=np.array([0.0, 0.0, -9.80665]))
-    volume = settled.radii ** 3
-    small = volume[settled.species == 0].sum() / volume.sum()
-    assert small == pytest.approx(0.5, abs=(1.5 / 2) ** 3 / settled.n)  # 1:1 to a bead
-    side = SPEC.height_cm * 1e-2
-    top = (settled.positions[:, 2] + settled.radii).max() + 0.5 * side
-    assert top > 0.6 * side
-    labels = cv2.imread(str(exp / "truth" / "labels" / "fill" / "fill.png"),
-                        cv2.IMREAD_UNCHANGED)
-    # A bed at least 0.6 of the side deep, its beads covering at least 60 % of the wall
-    # there (a square layer of spheres against a plane covers pi/4).
-    assert np.count_nonzero(labels) > 0.6 * 0.6 * labels.size
-    result = analyze_experiment(exp, AnalysisConfig(progress=False, workers=1))
-    assert result.fill["errors"] == [] and 0.0 < result.fill["mixed_level"] < 1.0
-    assert result.measurements["error"].isna().all()
+    tube = Tube(length=SPEC.length_cm * CM, side=SPEC.height_cm * CM)
+    bead = Material(restitution=PACKED.restitution, youngs_modulus=PACKED.youngs_modulus)
+    packing = _tube_scene(SPEC, tube, [bead, bead], PACKED.fill, SPEC.seed)
+    state, record = _settled_fill(packing, SPEC, PACKED, tmp_path)
+    assert record["pours"] == 1 and record["settled"] is True and record["beads"] == 61
+    settled = _settled(tmp_path)
+    assert state == tmp_path / "fill.npz"
+    drop = packing.positions[:, 2].mean() - settled.positions[:, 2].mean()
+    assert drop > 0.5 * SPEC.large_mm * 1e-3, drop
 
 
-def test_depth_flag_is_the_tube_rungs_only(tmp_path, capsys):
+def _experiment_config(monkeypatch, argv):
+    import twin.experiments
+
+    seen = {}
+
+    def fake(spec, out, *, tube_config, **_):
+        seen["config"] = tube_config
+        return {"verdict": "mixed"}
+
+    monkeypatch.setattr(twin.experiments, "tube_experiment", fake)
     from twin.cli import main
 
-    code = main(["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
-                 "--fidelity", "periodic", "--depth", "0.5", "--out", str(tmp_path / "a")])
-    errors = [line for line in capsys.readouterr().err.splitlines() if line]
-    assert code != 0 and len(errors) == 1
-    assert "--depth 0.5: only the tube rung pours its fill" in errors[0]
+    assert main(argv) == 0
+    return seen["config"]
+
+
+def test_experiment_flags_choose_the_bed(monkeypatch, tmp_path, capsys):
+    from twin.cli import main
+
+    base = ["experiment", "--small-mm", "3", "--large-mm", "5", "--length-cm", "46",
+            "--fidelity", "tube", "--no-progress", "--out", str(tmp_path / "a")]
+    assert _experiment_config(monkeypatch, base).depth == DEFAULT_DEPTH
+    assert _experiment_config(monkeypatch, base + ["--depth", "0.6"]).depth == 0.6
+    packed = _experiment_config(monkeypatch, base + ["--fill", "0.3"])
+    assert packed.depth is None and packed.fill == 0.3
+    capsys.readouterr()
+    for extra, message in ((["--depth", "0.5", "--fill", "0.3"],
+                            "--depth 0.5 with --fill 0.3: the tube rung either pours"),
+                           (["--depth", "0.5", "--fidelity", "periodic"],
+                            "--depth 0.5: only the tube rung pours its fill")):
+        code = main(base + extra)
+        errors = [line for line in capsys.readouterr().err.splitlines() if line]
+        assert code != 0 and len(errors) == 1 and message in errors[0]
     assert not (tmp_path / "a").exists()
+
+
+@pytest.mark.slow
+def test_closed_loop_on_a_default_tube_run_of_the_papers_beads(tmp_path):
+    # The default bed (0.7 of the side) of 3/5 mm beads in a 5 cm tube, two rocks per trial, E
+    # softened to 3 MPa, photographed at the default camera: rockrotate finds the tube in
+    # every photograph and measures each one's I_s within the issue's 0.02 of its label
+    # image, the fill's too, and gives the truth series' verdict.
+    import pandas as pd
+    from rockrotate.config import AnalysisConfig
+    from rockrotate.pipeline import analyze_experiment
+
+    spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=5, rocks=2, fidelity="tube",
+                          seed=1)
+    exp = tmp_path / "exp"
+    verdict = tube_experiment(spec, exp, tube_config=TubeConfig(youngs_modulus=3e6,
+                                                                threads=1))
+    result = analyze_experiment(exp, AnalysisConfig(progress=False, workers=1))
+    assert result.fill["errors"] == [] and result.measurements["error"].isna().all()
+    truth = pd.read_csv(exp / "truth.csv")
+    table = result.measurements.merge(truth, on=["trial", "side", "step"],
+                                      suffixes=("", "_truth"), validate="one_to_one")
+    assert len(table) == 4
+    error = (table["intensity_of_segregation"] - table["intensity_of_segregation_truth"]).abs()
+    assert error.max() <= 0.02, table
+    assert result.fill["mixed_level"] == pytest.approx(verdict["mixed_level"], abs=0.02)

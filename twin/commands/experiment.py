@@ -45,12 +45,14 @@ def add_parser(subparsers):
     parser.add_argument("--slice-cm", type=float, default=6.0,
                         help="periodic rung: length of the periodic slice [cm] (6)")
     parser.add_argument("--fill", type=float, default=None,
-                        help="tube rung: fraction of the packing sites filled (0.5); periodic "
-                        "rung: settled bed depth over the tube side (0.8)")
+                        help="tube rung: one packing of this fraction of the engine's sites "
+                        "instead of the poured bed (0.5 settles to about 0.1 of the side, too "
+                        "shallow for `rockrotate analyze` to find the tube); periodic rung: "
+                        "settled bed depth over the tube side (0.8)")
     parser.add_argument("--depth", type=float, default=None,
                         help="tube rung: pour the fill in layers until its beads fill this "
-                        "fraction of the tube side at solid fraction 0.6, in (0, 1) (default: "
-                        "one packing of --fill of the sites, a bed about 0.1 of the side deep)")
+                        "fraction of the tube side at solid fraction 0.6, in (0, 1) (0.7, "
+                        "nearly as deep as the periodic rung's 0.8)")
     parser.add_argument("--threads", type=int, default=None,
                         help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
@@ -62,19 +64,17 @@ def add_parser(subparsers):
 def run(args) -> int:
     import sys
 
-    from ..experiments import (ExperimentSpec, TubeConfig, require_fidelity, require_rock_angle,
-                               tube_experiment, write_continuum_experiment)
+    from ..experiments import (DEFAULT_DEPTH, ExperimentSpec, TubeConfig, require_fidelity,
+                               require_rock_angle, require_tube_bed, tube_experiment,
+                               write_continuum_experiment)
     from ..periodic import PeriodicConfig, periodic_experiment
     from ..render import Camera
     from ..sweep import CONTINUUM_ROCKS
     from ..units import CM
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
-    if args.depth is not None and args.fidelity != "tube":
-        from ..errors import SimulationError
-
-        raise SimulationError(f"--depth {args.depth:g}: only the tube rung pours its fill "
-                              f"(--fidelity tube), not the {args.fidelity} rung")
+    require_tube_bed(args.fidelity, depth=args.depth,
+                     fill=args.fill if args.fidelity == "tube" else None)
     require_rock_angle(args.fidelity, args.rock_deg)
     rocks = args.rocks if args.rocks is not None else (
         CONTINUUM_ROCKS if args.fidelity == "continuum" else 12)
@@ -95,10 +95,13 @@ def run(args) -> int:
     try:
         if args.fidelity == "tube":
             youngs_mpa = 30.0 if args.youngs_mpa is None else args.youngs_mpa
+            if args.fill is not None:  # one packing, explicitly
+                bed = {"fill": args.fill, "depth": None}
+            else:
+                bed = {"depth": DEFAULT_DEPTH if args.depth is None else args.depth}
             config = TubeConfig(youngs_modulus=youngs_mpa * 1e6,
-                                restitution=args.restitution,
-                                fill=0.5 if args.fill is None else args.fill,
-                                depth=args.depth, threads=args.threads or 2)
+                                restitution=args.restitution, threads=args.threads or 2,
+                                **bed)
             verdict = tube_experiment(spec, args.out, tube_config=config, camera=camera,
                                       progress=progress)
         elif args.fidelity == "periodic":

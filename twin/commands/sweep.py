@@ -38,6 +38,10 @@ def add_parser(subparsers):
                         "periodic: 3, softened)")
     parser.add_argument("--slice-cm", type=float, default=6.0,
                         help="periodic rung: length of the periodic slice [cm] (6)")
+    parser.add_argument("--depth", type=float, default=None,
+                        help="tube rung: pour each run's fill in layers until its beads fill "
+                        "this fraction of the tube side at solid fraction 0.6, in (0, 1) "
+                        "(0.7, nearly as deep as the periodic rung's 0.8)")
     parser.add_argument("--threads", type=int, default=None,
                         help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -49,12 +53,13 @@ def run(args) -> int:
     import sys
     import time
 
-    from ..experiments import require_fidelity, require_rock_angle
+    from ..experiments import require_fidelity, require_rock_angle, require_tube_bed
     from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
                          sweep_specs)
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
     require_rock_angle(args.fidelity, args.rock_deg)
+    require_tube_bed(args.fidelity, depth=args.depth)
     pairs = (TABLE_ONE_PAIRS if args.size_ratios is None
              else parse_size_ratios(args.size_ratios, large_mm=args.large_mm))
     lengths = TABLE_ONE_LENGTHS_CM if args.lengths_cm is None else args.lengths_cm
@@ -70,10 +75,11 @@ def run(args) -> int:
     try:
         tube_config = periodic_config = None
         if args.fidelity == "tube":
-            from ..experiments import TubeConfig
+            from ..experiments import DEFAULT_DEPTH, TubeConfig
 
             tube_config = TubeConfig(
                 youngs_modulus=(30.0 if args.youngs_mpa is None else args.youngs_mpa) * 1e6,
+                depth=DEFAULT_DEPTH if args.depth is None else args.depth,
                 threads=args.threads or 2)
         elif args.fidelity == "periodic":
             from ..periodic import PeriodicConfig
