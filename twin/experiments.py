@@ -1106,8 +1106,9 @@ def _pour_beads(bed, bed_radii, left, radii_of, lo, hi, rng, attempts_per_bead: 
     """One pour: new beads placed at random in the box ``[lo, hi]`` around the settled
     ``bed`` (centres [m], radii [m]), none overlapping the bed, each other or the walls.
 
-    Random sequential addition (large beads tried first); of the beads that fit, the same
-    fraction of each species' ``left`` count is kept. Returns (centres (K, 3) [m], species
+    Random sequential addition (large beads tried first, :data:`MIN_POUR_TRIES` tries of each
+    species at least); of the beads that fit, the same fraction of each species' ``left``
+    count is kept, rounded up. Returns (centres (K, 3) [m], species
     (K,) int64), species 0 small, 1 large.
     """
     # At least MIN_POUR_TRIES tries of each species still to pour: the last few large beads
