@@ -816,7 +816,7 @@ class TubeConfig:
         With ``depth`` None only: the fraction of the engine's packing sites the beads take,
         in (0, 1] (1:1 by volume): one packing of the whole tube, which settles to a bed
         about a tenth of the tube side deep at 0.5 (the engine's cubic sites hold one bead
-        each), too shallow for rockrotate to find the tube in the photographs.
+        each), too shallow for rockrotate to measure (3/5 mm, 10 cm: I_s 0.43 off).
     depth : float or None
         Pour the fill (:func:`_poured_fill`): the beads whose solid volume fills ``depth``
         of the tube side at :data:`BED_SOLID_FRACTION`, at the spec's concentration, in

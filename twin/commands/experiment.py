@@ -47,7 +47,7 @@ def add_parser(subparsers):
     parser.add_argument("--fill", type=float, default=None,
                         help="tube rung: one packing of this fraction of the engine's sites "
                         "instead of the poured bed (0.5 settles to about 0.1 of the side, too "
-                        "shallow for `rockrotate analyze` to find the tube); periodic rung: "
+                        "shallow for `rockrotate analyze` to measure); periodic rung: "
                         "settled bed depth over the tube side (0.8)")
     parser.add_argument("--depth", type=float, default=None,
                         help="tube rung: pour the fill in layers until its beads fill this "
