@@ -790,8 +790,9 @@ BED_SOLID_FRACTION = 0.6
 #: Table I's pairs in the 1.8 cm tube (at 0.8 the settled bed, looser than
 #: :data:`BED_SOLID_FRACTION` near the walls, leaves 2-27 beads of 3/4 mm and of some 3/5 mm
 #: seeds unpoured). It covers the wall: rockrotate finds the tube and measures every photograph
-#: (a one-packing bed, ~0.1 of the side, cannot be analysed; a half-full one leaves an empty
-#: top that misleads rockrotate's tube finder, see benchmarks/README.md).
+#: (a one-packing bed, ~0.1 of the side, cannot be measured; a half-full one, whose empty top
+#: misled rockrotate's tube finder before session 8, measures within 0.0014 now, see
+#: benchmarks/README.md).
 DEFAULT_DEPTH = 0.7
 #: Pours before :func:`_poured_fill` gives up (Table I's pairs take 5-7 at DEFAULT_DEPTH).
 MAX_POURS = 12
