@@ -31,6 +31,8 @@ FIELD_BITS = 20                   # bits per field [-]
 FIELD_MASK = (1 << FIELD_BITS) - 1
 SAT_FLAG = 1 << 60                # set in the entry of a clipped raw value
 ROUND_BIAS = 1 << 40              # makes the rounded fixed-point shift positive before truncation
+SHIFT_LIMIT = float(1 << 30)      # |shift| clamp [fixed-point w bins] (int32; a field this far
+                                  # saturates the table's w axis either way)
 RUN_MIN = 16                      # rows and columns this long or longer use the run path [px]
 # A table entry is a label (0, 1, 2) or, in the tables of models with a dark colour (which
 # always classify with the context rule on), the dark colour's label with a flag: DISC_FLAG
@@ -55,6 +57,34 @@ def _lut_index(acc, o1, o2, o3, s):
     i2 = min(max((((acc >> FIELD_BITS) & FIELD_MASK) + o2) >> FIX_BITS, 0), N_U - 1)
     i3 = min(max(((acc & FIELD_MASK) + o3 - s) >> FIX_BITS, 0), N_W - 1)
     return (i1 * N_U + i2) * N_W + i3
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _fill_shifts(shift, p, first, step, n, c0, c1, c2, c3):
+    """``shift[j]`` for ``j = first + u step``, ``u < n``: the row's field (:func:`_row_field`)
+    at column position ``p[j]``, in fixed-point w bins rounded down as
+    ``int(f + ROUND_BIAS) - ROUND_BIAS`` has it (``f + 2**40`` rounded to a double, then less
+    ``2**40`` exactly), floored through int32: the loop vectorises (AVX2 converts doubles to
+    int32, not to int64)."""
+    bias = float(ROUND_BIAS)
+    for u in range(n):
+        j = first + u * step
+        x = p[j]
+        y = min(max((c0 + x * (c1 + x * (c2 + x * c3)) + bias) - bias, -SHIFT_LIMIT),
+                SHIFT_LIMIT)
+        t = np.int32(y)
+        shift[j] = t - np.int32(y < t)
+
+
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _column_positions(n_cols, first, step, n):
+    """``p = (j + 0.5) / n_cols - 0.5`` of tube columns ``j = first + u step``, ``u < n``, at
+    index ``u`` (the field's column coordinate, :func:`_fill_shifts`)."""
+    inv_cols = 1.0 / n_cols
+    p = np.empty(n, dtype=np.float64)
+    for u in range(n):
+        p[u] = ((first + u * step) + 0.5) * inv_cols - 0.5
+    return p
 
 
 @njit(**JIT)
@@ -406,12 +436,13 @@ def classify_tube(img, packed, frame, poly, lut, offsets, row_cell, col_cell, ro
     if lut.shape[0] != N_U * N_U * N_W or pitch < 1:
         return -1
     ends = _run_ends(col_cell)
+    cols_p = _column_positions(col_cell.shape[0], 0, 1, col_cell.shape[0])
     n_blocks = min(row_cell.shape[0], 64)
     outside = 0
     for blk in prange(n_blocks):
         outside += _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell,
                                    row_counts, labels, write_labels, brightness, context, pitch,
-                                   ends, blk, n_blocks)
+                                   ends, cols_p, blk, n_blocks)
     return outside
 
 
@@ -423,12 +454,13 @@ def classify_tube_serial(img, packed, frame, poly, lut, offsets, row_cell, col_c
     if lut.shape[0] != N_U * N_U * N_W or pitch < 1:
         return -1
     ends = _run_ends(col_cell)
+    cols_p = _column_positions(col_cell.shape[0], 0, 1, col_cell.shape[0])
     n_blocks = min(row_cell.shape[0], 64)
     outside = 0
     for blk in range(n_blocks):
         outside += _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell,
                                    row_counts, labels, write_labels, brightness, context, pitch,
-                                   ends, blk, n_blocks)
+                                   ends, cols_p, blk, n_blocks)
     return outside
 
 
@@ -458,9 +490,11 @@ def _row_field(poly, q, fix_w):
 
 @njit(**JIT)
 def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, row_counts,
-                    labels, write_labels, brightness, context, pitch, ends, blk, n_blocks):
-    """Tube rows ``blk * n_rows // n_blocks`` up to the next block's of :func:`classify_tube`;
-    returns the counted pixels outside the image."""
+                    labels, write_labels, brightness, context, pitch, ends, cols_p, blk,
+                    n_blocks):
+    """Tube rows ``blk * n_rows // n_blocks`` up to the next block's of :func:`classify_tube`
+    (``cols_p``: every column's field position, :func:`_column_positions`); returns the
+    counted pixels outside the image."""
     off = pitch // 2
     n_rows = row_cell.shape[0]
     n_cols = col_cell.shape[0]
@@ -469,7 +503,6 @@ def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, 
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
     fix_w = frame[6] * (1 << FIX_BITS)
     w_lo = frame[7]
-    inv_cols = 1.0 / n_cols
     o1, o2, o3 = offsets[0], offsets[1], offsets[2]
     ctx_label = context[0]
     runs = abs(ay) * RUN_MIN <= 1.0 and (1.0 - ax) * RUN_MIN <= 1.0
@@ -487,11 +520,8 @@ def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, 
         n_walk = n_cols if counted or some_labels else 0
         c0, c1, c2, c3 = _row_field(poly, (i + 0.5) / n_rows - 0.5, fix_w)
         # (counting alone reads the shift of the lattice's columns only)
-        for u in range((n_walk - j_first + j_step - 1) // j_step):
-            j = j_first + u * j_step
-            p = (j + 0.5) * inv_cols - 0.5
-            # rounded by truncating a positive number (vectorises)
-            shift[j] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
+        _fill_shifts(shift, cols_p, j_first, j_step, (n_walk - j_first + j_step - 1) // j_step,
+                     c0, c1, c2, c3)
         bx = ox + (i + 0.5) * cx + 0.5 * ax
         by = oy + (i + 0.5) * cy + 0.5 * ay
         counts = row_counts[i]
@@ -592,12 +622,12 @@ def count_lattice(img, sums, packed, frame, poly, lut, offsets, row_cell, col_ce
         return -1
     ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
     fix_w = frame[6] * (1 << FIX_BITS)
-    inv_cols = 1.0 / n_cols
     o1, o2, o3 = offsets[0], offsets[1], offsets[2]
     n_b = sums.shape[1]
     if n_b == 0:
         return 0
     shift = np.empty(n_b, dtype=np.int64)
+    lattice_p = _column_positions(n_cols, off, pitch, n_b)
     # the lattice columns of each cell column: [first[c], first[c + 1])
     n_cell_cols = row_counts.shape[1]
     first = np.full(n_cell_cols + 1, n_b, dtype=np.int64)
@@ -609,9 +639,7 @@ def count_lattice(img, sums, packed, frame, poly, lut, offsets, row_cell, col_ce
     for a in range(sums.shape[0]):
         i = off + a * pitch
         c0, c1, c2, c3 = _row_field(poly, (i + 0.5) / n_rows - 0.5, fix_w)
-        for b in range(n_b):
-            p = (off + b * pitch + 0.5) * inv_cols - 0.5
-            shift[b] = int(c0 + p * (c1 + p * (c2 + p * c3)) + ROUND_BIAS) - ROUND_BIAS
+        _fill_shifts(shift, lattice_p, 0, 1, n_b, c0, c1, c2, c3)
         row_sums = sums[a]
         counts = row_counts[i]
         for c in range(n_cell_cols):

@@ -299,3 +299,25 @@ def test_segment_std_three_channel_walk_equals_the_per_channel_loop():
     np.testing.assert_array_equal(fast, plain)
     want = np.sqrt(vals.reshape(7, 4, 24, 3).astype(float).var(axis=2).sum(axis=2))
     np.testing.assert_allclose(fast, want, rtol=1e-12)
+
+
+def test_fill_shifts_is_the_biased_truncation_to_the_bit():
+    """The vectorised int32 floor equals ``int(f + ROUND_BIAS) - ROUND_BIAS`` of the field,
+    for fields of either sign up to 1e5 bins (a log-brightness field of +-9 at 10922 bins
+    per unit), at any column stride."""
+    from rockrotate.kernels import _column_positions, _fill_shifts
+
+    rng = np.random.default_rng(3)
+    n_cols = 777
+    for first, step in ((0, 1), (1, 3), (2, 4)):
+        n = (n_cols - first + step - 1) // step
+        p = _column_positions(n_cols, 0, 1, n_cols)
+        for scale in (0.7, 300.0, 1e4, 1e5):
+            c = rng.normal(0.0, scale, 4)
+            shift = np.zeros(n_cols, dtype=np.int64)
+            _fill_shifts(shift, p, first, step, n, *c)
+            j = first + step * np.arange(n)
+            x = (j + 0.5) * (1.0 / n_cols) - 0.5
+            f = c[0] + x * (c[1] + x * (c[2] + x * c[3]))
+            want = [int(v + ROUND_BIAS) - ROUND_BIAS for v in f]
+            assert shift[j].tolist() == want
