@@ -1,6 +1,8 @@
 """`twin experiment`: one synthetic rock-and-rotate experiment into an experiment folder."""
 from __future__ import annotations
 
+from . import add_scene_arguments
+
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
@@ -15,9 +17,6 @@ def add_parser(subparsers):
     parser.add_argument("--small-mm", type=float, required=True, help="small bead diameter [mm]")
     parser.add_argument("--large-mm", type=float, required=True, help="large bead diameter [mm]")
     parser.add_argument("--length-cm", type=float, required=True, help="tube length [cm]")
-    parser.add_argument("--height-cm", type=float, default=1.8, help="flow height [cm] (1.8)")
-    parser.add_argument("--concentration", type=float, default=0.5,
-                        help="input fraction of small beads by volume (0.5)")
     parser.add_argument("--rocks", type=int, default=None,
                         help="rocks per trial (12; 60 at the continuum rung, whose control "
                         "needs 40-60 legs to plateau in a 46 cm tube)")
@@ -25,9 +24,6 @@ def add_parser(subparsers):
                         default="continuum",
                         help="model rung (continuum)")
     parser.add_argument("--seed", type=int, default=1, help="seed of every random thing (1)")
-    parser.add_argument("--rock-deg", type=float, default=30.0,
-                        help="DEM rungs: rock angle of the protocol [deg] (30, the paper's; "
-                        "in (0, 60)); the continuum rung's legs do not depend on it")
     parser.add_argument("--photographs", action="store_true",
                         help="also render photographs (wall layers following the model's "
                         "profiles) into rock_rotate/ and control/")
@@ -37,26 +33,15 @@ def add_parser(subparsers):
                         help="sensor noise [grey levels of 255] (2)")
     parser.add_argument("--tilt-in-image", action="store_true",
                         help="show the tube rocked by its rock angle in the photographs")
-    parser.add_argument("--youngs-mpa", type=float, default=None,
-                        help="DEM rungs: bead Young's modulus [MPa] (tube: 30, Table II; "
-                        "periodic: 3, softened)")
     parser.add_argument("--restitution", type=float, default=0.5,
                         help="DEM rungs: coefficient of restitution (0.5)")
-    parser.add_argument("--slice-cm", type=float, default=6.0,
-                        help="periodic rung: length of the periodic slice [cm] (6)")
     parser.add_argument("--fill", type=float, default=None,
                         help="tube rung: one packing of this fraction of the engine's sites "
                         "instead of the poured bed (0.5 settles to about 0.1 of the side, too "
                         "shallow for `rockrotate analyze` to measure); periodic rung: "
                         "settled bed depth over the tube side (0.8)")
-    parser.add_argument("--depth", type=float, default=None,
-                        help="tube rung: pour the fill in layers until its beads fill this "
-                        "fraction of the tube side at solid fraction 0.6, in (0, 1) (0.7, "
-                        "nearly as deep as the periodic rung's 0.8)")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="DEM rungs: engine threads (tube: 2; periodic: 1)")
     parser.add_argument("--out", required=True, help="experiment folder to write")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_scene_arguments(parser)
     parser.set_defaults(handler=run)
     return parser
 

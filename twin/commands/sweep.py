@@ -1,6 +1,8 @@
 """`twin sweep`: Table I (or any grid of pairs and lengths) into a summary.csv."""
 from __future__ import annotations
 
+from . import add_scene_arguments
+
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
@@ -14,9 +16,6 @@ def add_parser(subparsers):
                         help="large bead for bare ratios [mm] (5)")
     parser.add_argument("--lengths-cm", nargs="+", type=float, default=None, metavar="L",
                         help="tube lengths [cm]; default Table I: 46 76 130 185 246")
-    parser.add_argument("--height-cm", type=float, default=1.8, help="flow height [cm] (1.8)")
-    parser.add_argument("--concentration", type=float, default=0.5,
-                        help="input fraction of small beads by volume (0.5)")
     parser.add_argument("--rocks", type=int, default=None,
                         help="rocks per trial (60 at the continuum rung, else 12)")
     parser.add_argument("--fidelity", choices=("continuum", "periodic", "tube"),
@@ -25,26 +24,12 @@ def add_parser(subparsers):
                         "slice, minutes per run; tube runs it in the whole tube, hours per "
                         "long tube)")
     parser.add_argument("--seed", type=int, default=1, help="seed (1)")
-    parser.add_argument("--rock-deg", type=float, default=30.0,
-                        help="DEM rungs: rock angle of the protocol [deg] (30, the paper's; "
-                        "in (0, 60)); the continuum rung's legs do not depend on it")
     parser.add_argument("--out", required=True, help="sweep folder (runs/ and summary.csv)")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes for the per-run work (1)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="dask.distributed scheduler to run on instead of local workers")
-    parser.add_argument("--youngs-mpa", type=float, default=None,
-                        help="DEM rungs: bead Young's modulus [MPa] (tube: 30, Table II; "
-                        "periodic: 3, softened)")
-    parser.add_argument("--slice-cm", type=float, default=6.0,
-                        help="periodic rung: length of the periodic slice [cm] (6)")
-    parser.add_argument("--depth", type=float, default=None,
-                        help="tube rung: pour each run's fill in layers until its beads fill "
-                        "this fraction of the tube side at solid fraction 0.6, in (0, 1) "
-                        "(0.7, nearly as deep as the periodic rung's 0.8)")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="DEM rungs: engine threads (tube: 2; periodic: 1)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_scene_arguments(parser)
     parser.set_defaults(handler=run)
     return parser
 
