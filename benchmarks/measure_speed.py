@@ -2,10 +2,11 @@
 
 Paints a 3872 x 2592 photograph of a tube (the paper's Nikon D200 frame; the tube fills most
 of it) with ``rockrotate.painter``, writes it as a JPEG of quality 90 to a temporary folder,
-then times, in the same run, ``cv2.imread`` of the file and ``measure_image(path)`` (best of
-``--repeats``, and ``--repeats`` back-to-back pairs, whose ratios share the machine's momentary
-speed; painting and writing stay outside the timing). The ratio of the two is the
-figure of merit (issue 2: <= 1.5x the decode time, aim 1.25x). It then analyses the same
+then times ``cv2.imread`` of the file and ``measure_image(path)`` alternately, ``--repeats``
+back-to-back pairs (the machine's speed drifts from minute to minute; a pair shares it;
+painting and writing stay outside the timing). The ratio of the two best times, and the
+median of the pairs' ratios, are the figure of merit (issue 2: <= 1.5x the decode time, aim
+1.25x). It then analyses the same
 file at ``scale`` 1, 1/2 and 1/4 and prints time and |dI_s| against the painter's exact truth
 side by side, so a user can choose.
 
@@ -29,17 +30,19 @@ WIDTH, HEIGHT, MARGIN = 3872, 2592, 80
 SCALES = (1.0, 0.5, 0.25)
 
 
-def paired_ratios(first, second, repeats: int) -> list[float]:
-    """``second`` over ``first`` wall time, each pair timed back to back [-] (the machine's
-    speed drifts between minutes; a pair shares it)."""
-    ratios = []
+def interleaved_times(first, second, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall times [s] of ``first`` and ``second`` called alternately, ``repeats`` pairs back
+    to back (the machine's speed drifts between minutes: the two share it; each pair's
+    ratio, and the ratio of the two best times, compare like with like)."""
+    times_first, times_second = [], []
     for _ in range(repeats):
         start = time.perf_counter()
         first()
         middle = time.perf_counter()
         second()
-        ratios.append((time.perf_counter() - middle) / (middle - start))
-    return ratios
+        times_first.append(middle - start)
+        times_second.append(time.perf_counter() - middle)
+    return times_first, times_second
 
 
 def best_time(call, repeats: int) -> tuple[float, object]:
@@ -106,13 +109,23 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
         path = Path(folder) / "tube.jpg"
         write_image(path, painted.image, jpeg_quality=jpeg_quality)
         size = path.stat().st_size
-        imread_s, decoded = best_time(lambda: cv2.imread(str(path), cv2.IMREAD_COLOR), repeats)
+        decoded = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if decoded is None or decoded.shape[:2] != (HEIGHT, WIDTH):
             raise RuntimeError(f"{path}: cv2.imread failed")
         try:   # warm-up outside the timing: imports, JIT compilation, caches
             measure_image(path, grid=grid, scale=SCALES[-1])
+            measure_image(path, grid=grid)
         except (ValueError, RuntimeError):
             pass   # reported below, per scale
+        # the figure of merit: imread and measure_image(path) alternately, in the same minutes
+        try:
+            imread_times, measure_times = interleaved_times(
+                lambda: cv2.imread(str(path), cv2.IMREAD_COLOR),
+                lambda: measure_image(path, grid=grid), repeats)
+        except (ValueError, RuntimeError):
+            imread_times, measure_times = [best_time(
+                lambda: cv2.imread(str(path), cv2.IMREAD_COLOR), repeats)[0]], None
+        imread_s = min(imread_times)
         rgb = np.ascontiguousarray(decoded[..., ::-1])
         try:   # the analysis alone, on the decoded array (no file reading)
             array_s = best_time(lambda: measure_image(rgb, grid=grid), repeats)[0]
@@ -139,9 +152,9 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                 fraction_a=result.fraction_a,
                 error_fraction_a=abs(result.fraction_a - truth.fraction_a),
                 cells_used=int(result.cells_used), error=None))
-        pairs = paired_ratios(lambda: cv2.imread(str(path), cv2.IMREAD_COLOR),
-                              lambda: measure_image(path, grid=grid), repeats)
-    full = rows[0]
+    pairs = ([m / i for i, m in zip(imread_times, measure_times)] if measure_times
+             else [float("nan")])
+    measure_s = min(measure_times) if measure_times else None
     return dict(image=dict(width=WIDTH, height=HEIGHT, jpeg_quality=jpeg_quality,
                            file_bytes=size, beads=painted.params["n_beads"], seed=seed,
                            pattern=pattern, grid=list(grid)),
@@ -149,7 +162,8 @@ def run(*, repeats: int, seed: int, pattern: str, grid: tuple[int, int],
                            fraction_a=truth.fraction_a, cells_used=truth.cells_used),
                 paint_seconds=paint_s, imread_seconds=imread_s, array_seconds=array_s,
                 stage_seconds=stages,
-                measure_seconds=full["seconds"], ratio=full["ratio_to_imread"],
+                measure_seconds=measure_s,
+                ratio=None if measure_s is None else measure_s / imread_s,
                 paired_ratio_median=float(np.median(pairs)), paired_ratio_min=min(pairs),
                 target_ratio=1.5, aim_ratio=1.25, repeats=repeats, scales=rows,
                 load_average=[load_before, os.getloadavg()[0]])
@@ -164,8 +178,8 @@ def format_report(figures: dict) -> str:
         f"grid {im['grid'][0]}x{im['grid'][1]}, seed {im['seed']}",
         f"truth   I_s {tr['intensity_of_segregation']:.4f}  fraction_a {tr['fraction_a']:.4f}"
         f"  cells {tr['cells_used']}",
-        f"timing  best of {figures['repeats']}; painting took {figures['paint_seconds']:.2f} s"
-        " (not timed below)",
+        f"timing  {figures['repeats']} alternating pairs (imread, measure_image), best of each; "
+        f"painting took {figures['paint_seconds']:.2f} s (not timed below)",
         f"load    1-minute load average {figures['load_average'][0]:.2f} before, "
         f"{figures['load_average'][1]:.2f} after (2 cores: above ~0.5 the timings are noise)",
         "",
@@ -175,8 +189,7 @@ def format_report(figures: dict) -> str:
          f"{figures['aim_ratio']:.2f}x)") if figures["ratio"] is not None
         else "measure_image(path) failed",
         (f"paired              ratio median {figures['paired_ratio_median']:.2f}x, best "
-         f"{figures['paired_ratio_min']:.2f}x (imread then measure_image, back to back, "
-         f"{figures['repeats']} pairs)"),
+         f"{figures['paired_ratio_min']:.2f}x (each pair's measure_image over its imread)"),
         (f"measure_image(rgb)  {figures['array_seconds'] * 1e3:8.1f} ms   (analysis alone, "
          "on the decoded array)") if figures["array_seconds"] is not None
         else "measure_image(rgb) failed",
