@@ -650,9 +650,9 @@ def count_lattice(img, sums, packed, frame, poly, lut, offsets, row_cell, col_ce
             # some entry, then counts as 0) ...
             for b in range(first[c], first[c + 1]):
                 acc = row_sums[b]
-                label = lut[_lut_index(acc, o1, o2, o3, shift[b])]
-                odd = acc < 0 or acc >= SAT_FLAG
-                label = label if not odd else 0
+                # (| and a product, not `or` and a branch: the loop vectorises)
+                odd = np.int64((acc < 0) | (acc >= SAT_FLAG))
+                label = lut[_lut_index(acc, o1, o2, o3, shift[b])] * (1 - odd)
                 n_a += label & 1
                 n_bb += label >> 1
                 n_odd += odd
