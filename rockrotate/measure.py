@@ -420,31 +420,32 @@ def _size_windows(tube: TubeGeometry, widen: int = 1) -> list[tuple[int, int]]:
     return [(int(start), width) for start in np.unique(starts)]
 
 
-def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1,
-                        serial: bool = False) -> list:
-    """The size-check windows' (labels, brightness), each classified on its own (``serial``:
-    on the calling thread alone)."""
+def _classified_windows(model: ColourModel, prep: _Prepared, widen: int = 1) -> list:
+    """The size-check windows' (labels, brightness), in order, each classified on its own by
+    the serial kernel on the free threads (windows side by side, and beside a count that may
+    run ahead on a worker)."""
     tube = prep.tube
-    windows = []
-    for start, width in _size_windows(tube, widen):
+    lookup_table(model)   # built here: its parallel kernel must not run on two threads at once
+
+    def classify(window):
+        start, width = window
         sub = TubeGeometry(origin_xy=tuple(tube.tube_to_image(np.array([0.0, start]))),
                            angle_deg=tube.angle_deg, length_px=width, height_px=tube.height_px)
         coef = _sub_field(prep.sample.coef, tube, start, width)
         _, _, lab, w = classify_tube_frame(prep.rgb, sub, model, coef, labels=True,
-                                           brightness=True, order=prep.order, serial=serial)
-        windows.append((lab, w))
-    return windows
+                                           brightness=True, order=prep.order, serial=True)
+        return lab, w
+
+    return shared_map(classify, _size_windows(tube, widen))
 
 
-def _window_faces(model: ColourModel, prep: _Prepared, serial: bool = False
-                  ) -> dict[int, list]:
+def _window_faces(model: ColourModel, prep: _Prepared) -> dict[int, list]:
     """Per colour (1, 2): the (typical lit-face area [px], whole faces seen, colour pixels)
     of each size-check window of one image that shows at least 5; the windows are widened
     ``SIZE_WIDEN`` times (once) when no colour shows 5 whole faces in any window (beads as
-    large as the window is wide). ``serial``: the windows classified on this thread alone
-    (another thread is busy)."""
+    large as the window is wide)."""
     for widen in (1, SIZE_WIDEN):
-        wins = _classified_windows(model, prep, widen, serial)
+        wins = _classified_windows(model, prep, widen)
         # the windows' smoothing and face statistics per colour (OpenCV and NumPy release
         # the GIL) on the free threads, in window order
         tasks = [task for found in shared_map(_window_tasks, wins) for task in found]
@@ -464,14 +465,13 @@ def _size_ab(model: ColourModel, prepared: list[_Prepared]) -> ColourModel:
     return _size_check(model, prepared)[0]
 
 
-def _size_check(model: ColourModel, prepared: list[_Prepared], *, serial: bool = False
+def _size_check(model: ColourModel, prepared: list[_Prepared]
                 ) -> tuple[ColourModel, bool, float]:
     """:func:`_size_ab`, whether it exchanged A and B, and the smaller beads' radius [px]
-    (NaN when neither colour showed enough beads); ``serial``: its windows classified on the
-    calling thread alone (a worker is busy)."""
+    (NaN when neither colour showed enough beads)."""
     faces = {1: [], 2: []}
     for prep in prepared:
-        for k, found in _window_faces(model, prep, serial).items():
+        for k, found in _window_faces(model, prep).items():
             faces[k].extend(found)
     typical, cross_section = {}, {}
     for k in (1, 2):
@@ -653,7 +653,7 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
                                              pitch=ahead_pitch, serial=True,
                                              sums=None if sums is None else sums.result())
         # which colour is the small beads' and how large they are, from a few tube windows
-        checked, swap, radius = _size_check(model, [prep], serial=ahead is not None)
+        checked, swap, radius = _size_check(model, [prep])
         if model.dark_floor is not None:
             # the dark-bead context rule needs the checked model's probe distance
             model, swap = checked, False
