@@ -65,6 +65,13 @@ def _normalise(covs, weights, precisions, log_norms):
 
 
 @njit(**JIT)
+def _exp_rel(e):
+    """``exp(e)`` of a score relative to the point's largest: 1 for the largest itself
+    (``e == 0``) without the call, which is most of the fit's time."""
+    return 1.0 if e == 0.0 else math.exp(e)
+
+
+@njit(**JIT)
 def gmm_log_resp(x, means, precisions, log_norms, log_r):
     """Log responsibilities of a Gaussian mixture, in place; returns the mean log-likelihood.
 
@@ -78,7 +85,7 @@ def gmm_log_resp(x, means, precisions, log_norms, log_r):
         top = _component_scores(x, i, means, precisions, log_norms, log_r[i])
         acc = 0.0
         for k in range(k_count):
-            acc += math.exp(log_r[i, k] - top)
+            acc += _exp_rel(log_r[i, k] - top)
         ll = top + math.log(acc)
         for k in range(k_count):
             log_r[i, k] -= ll
@@ -155,7 +162,7 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
             acc = 0.0
             for k in range(k_count):
                 e = resp[k, i] - top
-                e = math.exp(e) if e > _NEGLIGIBLE else 0.0
+                e = _exp_rel(e) if e > _NEGLIGIBLE else 0.0
                 resp[k, i] = e
                 acc += e
             c = counts[i]
@@ -454,7 +461,7 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
             for k in range(k_count):
                 e = scores[k, i] - top
                 if e > _NEGLIGIBLE:
-                    e = math.exp(e)
+                    e = _exp_rel(e)
                     acc += e
                     wi += e * inv_var[k]
                     mi += e * means[k, 2] * inv_var[k]

@@ -757,14 +757,26 @@ def _chroma_distance(m1, c1, m2, c2) -> float:
 _NOISE_SIGMAS = np.geomspace(1e-3, 0.3, 64)   # sensor noise levels of an sRGB value [-]
 
 
+@functools.lru_cache(maxsize=1)
+def _noise_quadrature() -> tuple[NDArray, NDArray, NDArray]:
+    """The 8-bit values in [0, 1] (the abscissae of ``log_table(8)``), and the nodes and
+    weights (summing to 1) of 24-point Gauss-Hermite quadrature against a standard normal
+    (constants, computed once: the nodes cost more than the rest of :func:`_noise_spread`)."""
+    values = np.linspace(0.0, 1.0, log_table(8).size)
+    nodes, wts = np.polynomial.hermite_e.hermegauss(24)
+    out = values, nodes, wts / wts.sum()
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def _noise_spread(w, sigma) -> NDArray[np.float64]:
     """Standard deviation of ``l = log(linear(v) + EPS)`` when the sRGB value ``v`` in [0, 1]
     at log brightness ``w`` carries Gaussian noise ``sigma`` (clipped to the value range):
     the log chromaticity spread that sensor noise alone gives a colour there [-]."""
     table = log_table(8)
-    v0 = np.interp(np.asarray(w, dtype=np.float64), table, np.linspace(0.0, 1.0, table.size))
-    nodes, wts = np.polynomial.hermite_e.hermegauss(24)
-    wts = wts / wts.sum()
+    values, nodes, wts = _noise_quadrature()
+    v0 = np.interp(np.asarray(w, dtype=np.float64), table, values)
     v = np.clip(v0[..., None] + np.asarray(sigma, dtype=np.float64)[..., None] * nodes, 0, 1)
     lv = np.log(_srgb_to_linear(v) + EPS)
     mean = lv @ wts
