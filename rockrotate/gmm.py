@@ -16,7 +16,8 @@ from numba import njit
 
 from .kernels import JIT
 
-__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither"]
+__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither",
+           "nearer_first", "histogram"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -219,18 +220,27 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
 
 
 @njit(**JIT)
-def _nearest(x, i, centres):
-    best = 0
-    best_d = 1e300
+def _label_nearest(xt, centres, label, best):
+    """``label[i]``: the first of the ``centres`` (K, 3) nearest to point ``xt[:, i]`` (3, N)
+    in squared distance (``(t0^2 + t1^2) + t2^2``), centre by centre (a loop over the points
+    that vectorises); ``best`` (N,) is scratch."""
+    x0 = xt[0]
+    x1 = xt[1]
+    x2 = xt[2]
+    label[:] = 0
+    best[:] = 1e300
     for j in range(centres.shape[0]):
-        dd = 0.0
-        for a in range(x.shape[1]):
-            t = x[i, a] - centres[j, a]
-            dd += t * t
-        if dd < best_d:
-            best_d = dd
-            best = j
-    return best, best_d
+        c0 = centres[j, 0]
+        c1 = centres[j, 1]
+        c2 = centres[j, 2]
+        for i in range(xt.shape[1]):
+            t0 = x0[i] - c0
+            t1 = x1[i] - c1
+            t2 = x2[i] - c2
+            dd = t0 * t0 + t1 * t1 + t2 * t2
+            nearer = dd < best[i]
+            best[i] = dd if nearer else best[i]
+            label[i] = j if nearer else label[i]
 
 
 @njit(**JIT)
@@ -251,7 +261,8 @@ def _draw(prob, u):
 
 @njit(**JIT)
 def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
-    """k-means++ start of a mixture of ``K = uniforms.size`` components, in place.
+    """k-means++ start of a mixture of ``K = uniforms.size`` components on points ``x``
+    (N, 3), in place.
 
     Centres drawn with probability ``counts`` (first) and ``counts * squared distance to the
     nearest centre`` (the rest), using the uniform numbers ``uniforms`` (K,); then
@@ -282,9 +293,10 @@ def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
     label = np.empty(n, dtype=np.int64)
     mass = np.empty(k_count)
     sums = np.empty((k_count, d))
+    xt = np.ascontiguousarray(x.T)
+    best = np.empty(n)
     for step in range(n_lloyd + 1):
-        for i in range(n):
-            label[i] = _nearest(x, i, centres)[0]
+        _label_nearest(xt, centres, label, best)
         if step == n_lloyd:
             break
         mass[:] = 0.0
@@ -327,31 +339,50 @@ def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
 def bin_points(x, size, max_cells, means, counts):
     """Collapse points ``x`` (N, 3) onto a grid of cells of ``size`` (3,): per occupied cell
     the mean of its points into ``means`` (N, 3) and their number into ``counts`` (N,), cells
-    in lexicographic order of their grid index. Returns the number of cells, or -1 when the points span more
-    than ``max_cells`` grid cells (the caller bins another way)."""
+    in lexicographic order of their grid index. Returns the number of cells, or -1 when the
+    points span more than ``max_cells`` grid cells or lie 1e9 cells or more from the origin
+    (the caller bins another way)."""
     n = x.shape[0]
-    lo = np.empty(3, dtype=np.int64)
-    span = np.empty(3, dtype=np.int64)
-    idx = np.empty((n, 3), dtype=np.int64)
-    for a in range(3):
-        mn = 1 << 62
-        mx = -(1 << 62)
-        for i in range(n):
-            v = int(math.floor(x[i, a] / size[a]))
-            idx[i, a] = v
-            mn = min(mn, v)
-            mx = max(mx, v)
-        lo[a] = mn
-        span[a] = mx - mn + 1
-    if n == 0 or span[0] * span[1] * span[2] > max_cells:
+    if n == 0:
         return -1
-    cell_of = np.full(span[0] * span[1] * span[2], -1, dtype=np.int64)
+    # grid indices floor(x / size), in loops over the flat coordinates that vectorise
+    flat = x.reshape(-1)
+    q = np.empty(3 * n)
+    for i in range(n):
+        q[3 * i] = np.floor(flat[3 * i] / size[0])
+        q[3 * i + 1] = np.floor(flat[3 * i + 1] / size[1])
+        q[3 * i + 2] = np.floor(flat[3 * i + 2] / size[2])
+    near = True
+    for j in range(3 * n):
+        near &= abs(q[j]) < 1e9
+    if not near:
+        return -1
+    idx = np.empty(3 * n, dtype=np.int32)
+    for j in range(3 * n):
+        idx[j] = np.int32(q[j])
+    lo0 = hi0 = idx[0]
+    lo1 = hi1 = idx[1]
+    lo2 = hi2 = idx[2]
+    for i in range(n):
+        lo0 = min(lo0, idx[3 * i])
+        hi0 = max(hi0, idx[3 * i])
+        lo1 = min(lo1, idx[3 * i + 1])
+        hi1 = max(hi1, idx[3 * i + 1])
+        lo2 = min(lo2, idx[3 * i + 2])
+        hi2 = max(hi2, idx[3 * i + 2])
+    span1 = np.int64(hi1 - lo1) + 1
+    span2 = np.int64(hi2 - lo2) + 1
+    n_cells = (np.int64(hi0 - lo0) + 1) * span1 * span2
+    if n_cells > max_cells:
+        return -1
+    cell_of = np.full(n_cells, -1, dtype=np.int32)
     key = np.empty(n, dtype=np.int64)
     for i in range(n):
-        key[i] = ((idx[i, 0] - lo[0]) * span[1] + idx[i, 1] - lo[1]) * span[2] + idx[i, 2] - lo[2]
+        key[i] = (((idx[3 * i] - lo0) * span1 + (idx[3 * i + 1] - lo1)) * span2
+                  + (idx[3 * i + 2] - lo2))
         cell_of[key[i]] = 0
     m = 0
-    for c in range(cell_of.shape[0]):    # cells numbered in key order
+    for c in range(n_cells):    # cells numbered in key order
         if cell_of[c] == 0:
             cell_of[c] = m
             counts[m] = 0.0
@@ -362,11 +393,13 @@ def bin_points(x, size, max_cells, means, counts):
     for i in range(n):
         c = cell_of[key[i]]
         counts[c] += 1.0
-        for a in range(3):
-            means[c, a] += x[i, a]
+        means[c, 0] += x[i, 0]
+        means[c, 1] += x[i, 1]
+        means[c, 2] += x[i, 2]
     for c in range(m):
-        for a in range(3):
-            means[c, a] /= counts[c]
+        means[c, 0] /= counts[c]
+        means[c, 1] /= counts[c]
+        means[c, 2] /= counts[c]
     return m
 
 
@@ -401,6 +434,40 @@ def _solve_spd(a, b, out):
 
 
 @njit(**JIT)
+def _pair_sums(rows, w, first, second, out):
+    """``out[p] = sum_i w[i] (rows[first[p], i] rows[second[p], i])``, each summed in point
+    order from 0; four sums at a time (independent chains the processor overlaps)."""
+    n = w.shape[0]
+    n_out = out.shape[0]
+    p = 0
+    while p < n_out:
+        if p + 4 <= n_out:
+            a0, b0 = rows[first[p]], rows[second[p]]
+            a1, b1 = rows[first[p + 1]], rows[second[p + 1]]
+            a2, b2 = rows[first[p + 2]], rows[second[p + 2]]
+            a3, b3 = rows[first[p + 3]], rows[second[p + 3]]
+            s0 = s1 = s2 = s3 = 0.0
+            for i in range(n):
+                w_i = w[i]
+                s0 += w_i * (a0[i] * b0[i])
+                s1 += w_i * (a1[i] * b1[i])
+                s2 += w_i * (a2[i] * b2[i])
+                s3 += w_i * (a3[i] * b3[i])
+            out[p] = s0
+            out[p + 1] = s1
+            out[p + 2] = s2
+            out[p + 3] = s3
+            p += 4
+        else:
+            a0, b0 = rows[first[p]], rows[second[p]]
+            s0 = 0.0
+            for i in range(n):
+                s0 += w[i] * (a0[i] * b0[i])
+            out[p] = s0
+            p += 1
+
+
+@njit(**JIT)
 def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, huber_steps,
               huber_k):
     """Illumination field of one image under a mixture, in place on ``coef`` (T,).
@@ -412,6 +479,9 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
     deviations (terms before ``first_term`` stay 0: the first image's field has no
     constant). feat : (N, 3); design : (N, T). Returns 0, or -1 if a covariance or the
     normal equations are singular (``coef`` then holds the last good field).
+
+    Sums over the samples run in sample order; the loops go term by term over the samples
+    (the design transposed), which vectorises.
     """
     n = feat.shape[0]
     k_count = means.shape[0]
@@ -423,61 +493,74 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
     inv_var = np.empty(k_count)
     for k in range(k_count):
         inv_var[k] = 1.0 / covs[k, 2, 2]
-    xs = np.empty((3, n))              # corrected features, one row per feature
+    terms = np.empty((t_count + 1, n))   # the design's terms, one row each, and a row of 1
+    for i in range(n):
+        for t in range(t_count):
+            terms[t, i] = design[i, t]
+        terms[t_count, i] = 1.0
+    xs = np.empty((3, n))                # corrected features, one row per feature
+    for i in range(n):
+        xs[0, i] = feat[i, 0]
+        xs[1, i] = feat[i, 1]
     scores = np.empty((k_count, n))
     weight = np.empty(n)
+    root_weight = np.empty(n)
     target = np.empty(n)
     wr = np.empty(n)
+    wt = np.empty(n)
+    acc = np.empty(n)
     m = t_count - first_term
+    # the normal matrix's lower triangle (pairs of fitted terms), then the right-hand side
+    # (each fitted term times the row of 1: d * 1 == d exactly)
     n_pairs = m * (m + 1) // 2
-    outer = np.empty((n, n_pairs))     # the design's products, lower triangle, per sample
-    for i in range(n):
-        p = 0
-        for a in range(m):
-            for b in range(a + 1):
-                outer[i, p] = design[i, first_term + a] * design[i, first_term + b]
-                p += 1
+    first = np.empty(n_pairs, dtype=np.int64)
+    second = np.empty(n_pairs, dtype=np.int64)
+    p = 0
+    for a in range(m):
+        for b in range(a + 1):
+            first[p] = first_term + a
+            second[p] = first_term + b
+            p += 1
+    rhs_first = np.arange(first_term, t_count)
+    rhs_second = np.full(m, t_count)
     packed = np.empty(n_pairs)
     normal = np.empty((m, m))
     rhs = np.empty(m)
     sol = np.empty(m)
     for _ in range(rounds):
+        acc[:] = 0.0
+        for t in range(t_count):
+            c = coef[t]
+            row = terms[t]
+            for i in range(n):
+                acc[i] += row[i] * c
         for i in range(n):
-            shift = 0.0
-            for t in range(t_count):
-                shift += design[i, t] * coef[t]
-            xs[0, i] = feat[i, 0]
-            xs[1, i] = feat[i, 1]
-            xs[2, i] = feat[i, 2] - shift
+            xs[2, i] = feat[i, 2] - acc[i]
         _all_scores(xs, means, precisions, log_norms, scores)
         for i in range(n):
             top = -1e300
             for k in range(k_count):
                 if scores[k, i] > top:
                     top = scores[k, i]
-            acc = 0.0
+            total = 0.0
             wi = 0.0
             mi = 0.0
             for k in range(k_count):
                 e = scores[k, i] - top
                 if e > _NEGLIGIBLE:
                     e = _exp_rel(e)
-                    acc += e
+                    total += e
                     wi += e * inv_var[k]
                     mi += e * means[k, 2] * inv_var[k]
-            weight[i] = wi / acc
+            weight[i] = wi / total
             target[i] = feat[i, 2] - mi / wi
             wr[i] = weight[i]
+            root_weight[i] = math.sqrt(weight[i])
         for _ in range(huber_steps):
-            packed[:] = 0.0
-            rhs[:] = 0.0
+            _pair_sums(terms, wr, first, second, packed)
             for i in range(n):
-                w_i = wr[i]
-                for p in range(n_pairs):
-                    packed[p] += w_i * outer[i, p]
-                wt = w_i * target[i]
-                for a in range(m):
-                    rhs[a] += wt * design[i, first_term + a]
+                wt[i] = wr[i] * target[i]
+            _pair_sums(terms, wt, rhs_first, rhs_second, rhs)
             p = 0
             for a in range(m):
                 for b in range(a + 1):
@@ -486,11 +569,14 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
                     p += 1
             if _solve_spd(normal, rhs, sol) < 0:
                 return -1
+            acc[:] = 0.0
+            for a in range(m):
+                c = sol[a]
+                row = terms[first_term + a]
+                for i in range(n):
+                    acc[i] += row[i] * c
             for i in range(n):
-                fit = 0.0
-                for a in range(m):
-                    fit += design[i, first_term + a] * sol[a]
-                z = abs(target[i] - fit) * math.sqrt(weight[i])
+                z = abs(target[i] - acc[i]) * root_weight[i]
                 wr[i] = weight[i] if z <= huber_k else weight[i] * huber_k / max(z, 1e-12)
         for t in range(first_term):
             coef[t] = 0.0
@@ -498,6 +584,37 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
             coef[first_term + a] = sol[a]
     return 0
 
+
+
+@njit(**JIT)
+def nearer_first(x, centres, precision, out):
+    """``out[i]``: point i's chromaticity ``x[i, :2]`` is at least as near the first of the
+    ``centres`` (2, 2) as the second, by the squared distance under ``precision`` (2, 2)
+    (``p00 d0^2 + 2 p01 d0 d1 + p11 d1^2``, in that order). out : (N,) bool."""
+    p00 = precision[0, 0]
+    p01 = 2.0 * precision[0, 1]
+    p11 = precision[1, 1]
+    for i in range(x.shape[0]):
+        a0 = x[i, 0] - centres[0, 0]
+        a1 = x[i, 1] - centres[0, 1]
+        b0 = x[i, 0] - centres[1, 0]
+        b1 = x[i, 1] - centres[1, 1]
+        out[i] = (p00 * (a0 * a0) + p01 * a0 * a1 + p11 * (a1 * a1)
+                  <= p00 * (b0 * b0) + p01 * b0 * b1 + p11 * (b1 * b1))
+
+
+@njit(**JIT)
+def histogram(values, weights, lo, step, out):
+    """Add ``weights[i]`` (``weights`` None: 1) to bin ``floor((values[i] - lo) / step)`` of
+    ``out`` (B,) where that lies in [0, B), in point order (``numpy.bincount``'s sums)."""
+    n_bins = out.shape[0]
+    for i in range(values.shape[0]):
+        j = np.floor((values[i] - lo) / step)
+        if j >= 0 and j < n_bins:
+            if weights is None:
+                out[int(j)] += 1.0
+            else:
+                out[int(j)] += weights[i]
 
 
 @njit(**JIT)

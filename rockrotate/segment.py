@@ -257,9 +257,11 @@ class ColourModel:
     @classmethod
     def from_arrays(cls, means, covs, weights, classes, **kwargs) -> "ColourModel":
         """Build from arrays (rounded to 12 significant digits so JSON round-trips exactly)."""
+        def rounded(v):   # nested lists of floats -> nested tuples
+            return tuple(map(rounded, v)) if isinstance(v, list) else float(f"{v:.12g}")
+
         def tup(a):
-            a = np.asarray(a, dtype=np.float64)
-            return tuple(tup(x) for x in a) if a.ndim > 1 else tuple(float(f"{x:.12g}") for x in a)
+            return rounded(np.asarray(a, dtype=np.float64).tolist())
         weights = np.asarray(weights, dtype=np.float64)
         return cls(means=tup(means), covariances=tup(covs), weights=tup(weights / weights.sum()),
                    classes=tuple(int(c) for c in classes), **kwargs)
@@ -636,14 +638,22 @@ def _corrected(feat, design, coef) -> NDArray:
     return out
 
 
-def _field(sample: _Sample, means, covs, weights, *, fixed_constant: bool, rounds: int):
+def _field_points(sample: _Sample) -> tuple[NDArray, NDArray]:
+    """Features and design of every ``FIELD_STRIDE``-th sample, the ones the field is fitted
+    to (contiguous copies: take them once per sample and fit)."""
+    return (np.ascontiguousarray(sample.feat[::FIELD_STRIDE]),
+            np.ascontiguousarray(sample.design[::FIELD_STRIDE]))
+
+
+def _field(sample: _Sample, points, means, covs, weights, *, fixed_constant: bool,
+           rounds: int):
     """Illumination field of one sample under a mixture: ``rounds`` of (responsibilities
-    under the current field, Huber-robust least squares), starting from ``sample.coef``."""
+    under the current field, Huber-robust least squares) on its ``points``
+    (:func:`_field_points`), starting from ``sample.coef``."""
     from .gmm import field_fit
 
     coef = np.array(sample.coef, dtype=np.float64)
-    feat = np.ascontiguousarray(sample.feat[::FIELD_STRIDE])
-    design = np.ascontiguousarray(sample.design[::FIELD_STRIDE])
+    feat, design = points
     if field_fit(feat, design, np.ascontiguousarray(means, dtype=np.float64),
                  np.ascontiguousarray(covs, dtype=np.float64),
                  np.ascontiguousarray(weights, dtype=np.float64), coef,
@@ -663,31 +673,38 @@ FIELD_STRIDE = 4                   # the field is fitted to every FIELD_STRIDE-t
 
 
 def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COMPONENTS):
-    """EM with illumination fields: mixture on binned corrected features, field on samples."""
+    """EM with illumination fields: mixture on binned corrected features, field on samples.
+
+    Returns the mixture's means, covariances and weights, and the samples' features under
+    their final fields (N, 3)."""
     rng = np.random.default_rng(seed)
 
-    def corrected(s):
-        return _corrected(s.feat, s.design, s.coef)
+    def corrected():
+        parts = [_corrected(s.feat, s.design, s.coef) for s in samples]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+    feat = corrected()
+    x, counts = _binned(feat)
+    points = [_field_points(s) for s in samples]
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
     for n_iter in EM_ITERATIONS[:-1]:
         means, covs, weights = _em(x, counts, means, covs, weights, n_iter=n_iter)
-        for s in samples:
+        for s, p in zip(samples, points):
             # the first image's field has no constant (the mixture's w is relative to it)
-            s.coef = _field(s, means, covs, weights, fixed_constant=(s is samples[0]),
+            s.coef = _field(s, p, means, covs, weights, fixed_constant=(s is samples[0]),
                             rounds=1)
-        x, counts = _binned(np.concatenate([corrected(s) for s in samples]))
+        feat = corrected()
+        x, counts = _binned(feat)
     means, covs, weights = _em(x, counts, means, covs, weights, n_iter=EM_ITERATIONS[-1])
-    return means, covs, weights
+    return means, covs, weights, feat
 
 
 def fit_field(model: ColourModel, sample: _Sample, rounds: int = 4) -> NDArray:
     """Illumination field (with its constant: exposure) of one image under a fixed model."""
     arr = model.arrays
     start = _Sample(feat=sample.feat, design=sample.design, coef=np.zeros(sample.design.shape[1]))
-    return _field(start, arr["means"], arr["covs"], arr["weights"], fixed_constant=False,
-                  rounds=rounds)
+    return _field(start, _field_points(start), arr["means"], arr["covs"], arr["weights"],
+                  fixed_constant=False, rounds=rounds)
 
 
 # --------------------------------------------------------------------------- labelling
@@ -790,11 +807,6 @@ def _noise_levels(means, spread) -> NDArray[np.float64]:
     grid = _noise_spread(w[:, None], _NOISE_SIGMAS[None, :])   # (K, S), rising in sigma
     return np.array([np.interp(s, np.maximum.accumulate(g), _NOISE_SIGMAS)
                      for g, s in zip(grid, spread)])
-
-
-def _quad_form_2(d, m) -> NDArray:
-    """``d_n' m d_n`` for rows ``d`` (N, 2) and a symmetric (2, 2) ``m``."""
-    return m[0, 0] * d[:, 0] ** 2 + 2.0 * m[0, 1] * d[:, 0] * d[:, 1] + m[1, 1] * d[:, 1] ** 2
 
 
 def _flat(covs) -> NDArray[np.bool_]:
@@ -1092,6 +1104,18 @@ def _density_crest(means, covs, weights, members, start, step=0.01) -> float:
     return float(grid[rise[0] if rise.size else -1])
 
 
+def _histogram(values, weights, lo, step, n_bins) -> NDArray[np.float64]:
+    """Summed ``weights`` (None: 1 each) of ``values`` per bin ``[lo + j step, lo + (j + 1)
+    step)``, ``j < n_bins`` (as ``bincount`` of ``floor((values - lo) / step)``, Numba)."""
+    from .gmm import histogram
+
+    out = np.zeros(n_bins)
+    histogram(np.ascontiguousarray(values, dtype=np.float64),
+              None if weights is None else np.ascontiguousarray(weights, dtype=np.float64),
+              float(lo), float(step), out)
+    return out
+
+
 def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float | None:
     """Kittler-Illingworth minimum-error threshold of ``values`` within [lo, hi].
 
@@ -1101,29 +1125,28 @@ def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float |
     J. Kittler and J. Illingworth, Pattern Recognition 19, 41 (1986).
     """
     edges = np.arange(lo, hi + step, step)
-    idx = np.floor((values - lo) / step).astype(np.int64)   # numpy.histogram's bins
-    inside = (idx >= 0) & (idx < edges.size - 1)
-    hist = np.bincount(idx[inside], weights=None if weights is None else weights[inside],
-                       minlength=edges.size - 1)
-    if hist.sum() < 50:
+    h = _histogram(values, weights, lo, step, edges.size - 1)   # numpy.histogram's bins
+    total = h.sum()
+    if total < 50:
         return None
-    h = hist.astype(np.float64)
     c = 0.5 * (edges[1:] + edges[:-1])
+    hc = h * c
+    hcc = hc * c
     p1 = np.cumsum(h)[:-1]
-    p2 = h.sum() - p1
-    s1 = np.cumsum(h * c)[:-1]
-    s2 = (h * c).sum() - s1
-    q1 = np.cumsum(h * c * c)[:-1]
-    q2 = (h * c * c).sum() - q1
+    p2 = total - p1
+    s1 = np.cumsum(hc)[:-1]
+    s2 = hc.sum() - s1
+    q1 = np.cumsum(hcc)[:-1]
+    q2 = hcc.sum() - q1
     # each side must hold a real population (>= 5 %): a lone tail has a tiny variance and
     # would win the criterion without being a class
-    ok = (p1 >= 0.05 * h.sum()) & (p2 >= 0.05 * h.sum())
+    ok = (p1 >= 0.05 * total) & (p2 >= 0.05 * total)
     if not np.any(ok):
         return None
     with np.errstate(divide="ignore", invalid="ignore"):
         v1 = np.maximum(q1 / p1 - (s1 / p1) ** 2, 0) + step * step / 12
         v2 = np.maximum(q2 / p2 - (s2 / p2) ** 2, 0) + step * step / 12
-        f1, f2 = p1 / h.sum(), p2 / h.sum()
+        f1, f2 = p1 / total, p2 / total
         j = f1 * np.log(v1) / 2 + f2 * np.log(v2) / 2 - f1 * np.log(f1) - f2 * np.log(f2)
     j[~ok] = np.inf
     return float(edges[1:-1][int(np.argmin(j))])
@@ -1175,13 +1198,14 @@ def _shade_floors(x, means, covs, weights, classes, k1, k2, flat) -> list[float]
       (grey voids 1.75 below a blue core, its rims down to 1.3) 0.9-1.2 below the core, 1-5 %
       of blue lost.
     """
+    from .gmm import nearer_first
+
     pooled = np.linalg.inv(0.5 * (covs[k1, :2, :2] + covs[k2, :2, :2]))
-    d1 = x[:, :2] - means[k1, :2]
-    d2 = x[:, :2] - means[k2, :2]
-    near_1 = _quad_form_2(d1, pooled) <= _quad_form_2(d2, pooled)
+    near_1 = np.empty(x.shape[0], dtype=np.bool_)
+    nearer_first(x, np.ascontiguousarray(means[[k1, k2], :2]), pooled, near_1)
     side = np.where(near_1, classes[k1], classes[k2])
     surfaces = flat & (classes == 0)
-    solid = np.ones(x.shape[0])
+    solid = None    # every sample counts 1
     if surfaces.any():
         log_r, _ = _log_resp(x, means, covs, weights)
         solid = np.clip(1.0 - np.exp(log_r[:, surfaces]).sum(axis=1), 0.0, 1.0)
@@ -1189,9 +1213,11 @@ def _shade_floors(x, means, covs, weights, classes, k1, k2, flat) -> list[float]
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
         lo = means[k, 2] - 3.0
         mine = side == label
+        values = x[mine, 2]
         deepest = means[k, 2] - FLOOR_DEPTH
-        t = _minimum_error_threshold(x[mine, 2], lo, means[k, 2] + 1.0, weights=solid[mine])
-        trough = _density_valley(x[mine, 2], deepest, means[k, 2] - 0.5 * SHADE_RANGE)
+        t = _minimum_error_threshold(values, lo, means[k, 2] + 1.0,
+                                     weights=None if solid is None else solid[mine])
+        trough = _density_valley(values, deepest, means[k, 2] - 0.5 * SHADE_RANGE)
         floors.append(float(max(deepest, -np.inf if t is None else t,
                                 -np.inf if trough is None else trough)))
     return floors
@@ -1199,6 +1225,16 @@ def _shade_floors(x, means, covs, weights, classes, k1, k2, flat) -> list[float]
 
 VALLEY_SMOOTH = 0.1   # smoothing of a brightness histogram before its trough is sought [-]
                       # (about the look-up table's w bin, 9 / 96)
+
+
+@functools.lru_cache(maxsize=4)
+def _valley_kernel(step: float) -> NDArray[np.float64]:
+    """Normalised Gaussian of ``VALLEY_SMOOTH`` sampled every ``step`` over +-3 of it."""
+    half = int(math.ceil(3.0 * VALLEY_SMOOTH / step))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / VALLEY_SMOOTH) ** 2)
+    kernel = kernel / kernel.sum()
+    kernel.setflags(write=False)
+    return kernel
 
 
 def _density_valley(values, lo, hi, step=0.02) -> float | None:
@@ -1212,12 +1248,8 @@ def _density_valley(values, lo, hi, step=0.02) -> float | None:
         return None
     pad = 3.0 * VALLEY_SMOOTH
     edges = np.arange(lo - pad, hi + pad + step, step)
-    idx = np.floor((values - edges[0]) / step).astype(np.int64)
-    inside = (idx >= 0) & (idx < edges.size - 1)
-    hist = np.bincount(idx[inside], minlength=edges.size - 1).astype(np.float64)
-    half = int(math.ceil(pad / step))
-    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / VALLEY_SMOOTH) ** 2)
-    smooth = np.convolve(hist, kernel / kernel.sum(), mode="same")
+    hist = _histogram(values, None, edges[0], step, edges.size - 1)
+    smooth = np.convolve(hist, _valley_kernel(step), mode="same")
     centres = 0.5 * (edges[1:] + edges[:-1])
     window = np.flatnonzero((centres >= lo) & (centres <= hi))
     if window.size == 0:
@@ -1230,8 +1262,7 @@ def _density_valley(values, lo, hi, step=0.02) -> float | None:
 def fit_samples(samples: list[_Sample], *, colors=None, seed: int = 0) -> ColourModel:
     """Fit a model to tube-region samples of one or more images (A/B not yet by size)."""
     nominal = parse_colors(colors)
-    means, covs, weights = _fit_mixture(samples, seed=seed)
-    x = np.concatenate([_corrected(s.feat, s.design, s.coef) for s in samples])
+    means, covs, weights, x = _fit_mixture(samples, seed=seed)
     classes, hex_a, hex_b, floors, cores, dark, light = _label_components(
         means, covs, weights, nominal, x)
     return ColourModel.from_arrays(means, covs, weights, classes, colour_a=hex_a,
