@@ -1,11 +1,15 @@
 """Numba kernels of the colour-model fit (:mod:`rockrotate.segment`): a weighted Gaussian
-mixture by EM, its k-means++ start, binning of the sample, the illumination field, and the
-look-up table's "neither" rule (:func:`lut_neither`).
+mixture by EM, its k-means++ start, binning of the sample, the illumination field, the shade
+floors' histograms and thresholds, and the look-up table's "neither" rule
+(:func:`lut_neither`).
 
 Kernels take plain arrays, return status codes or counts, never raise, and keep ``.py_func``
-as the plain-Python version for tests. Every per-point loop goes through
-:func:`_component_scores` (one point's log densities under every component) or its all-points
-form :func:`_all_scores` (the same arithmetic, vectorised over the points).
+as the plain-Python version for tests. Every per-point loop over mixture densities goes
+through :func:`_component_scores` (one point's log densities under every component) or its
+all-points form :func:`_all_scores` (the same arithmetic, vectorised over the points). Kernels
+that replace NumPy steps keep NumPy's arithmetic order (sums in element order, products as
+written), so the fit's results stay the same to the bit; the transcendental functions stay
+where they were (libm in the kernels, NumPy's in :mod:`rockrotate.segment`).
 """
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ from numba import njit
 from .kernels import JIT
 
 __all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither",
-           "nearer_first", "histogram"]
+           "nearer_first", "histogram", "kittler_terms", "kittler_pick", "lowest_bin"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -155,6 +159,7 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
         _all_scores(xt, means, precisions, log_norms, resp)
         total = 0.0
         count_total = 0.0
+        judged = it < n_iter   # the last iteration's likelihood decides nothing
         for i in range(n):
             top = -1e300
             for k in range(k_count):
@@ -167,7 +172,8 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
                 resp[k, i] = e
                 acc += e
             c = counts[i]
-            total += (top + math.log(acc)) * c
+            if judged:
+                total += (top + math.log(acc)) * c
             count_total += c
             scale = c / acc
             for k in range(k_count):
@@ -217,6 +223,17 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
             break
         prev = mean_ll
     return it
+
+
+@njit(**JIT)
+def _sq_distances(xt, centre, out):
+    """``out[i] = (t0^2 + t1^2) + t2^2``, ``t = xt[:, i] - centre``: squared distances of
+    the points ``xt`` (3, N) to ``centre`` (3,)."""
+    for i in range(xt.shape[1]):
+        t0 = xt[0, i] - centre[0]
+        t1 = xt[1, i] - centre[1]
+        t2 = xt[2, i] - centre[2]
+        out[i] = t0 * t0 + t1 * t1 + t2 * t2
 
 
 @njit(**JIT)
@@ -271,29 +288,24 @@ def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
     """
     n, d = x.shape
     k_count = uniforms.shape[0]
+    xt = np.ascontiguousarray(x.T)
     prob = counts.copy()
     centres[0] = x[_draw(prob, uniforms[0])]
     d2 = np.empty(n)
-    for i in range(n):
-        t = 0.0
-        for a in range(d):
-            t += (x[i, a] - centres[0, a]) ** 2
-        d2[i] = t
+    _sq_distances(xt, centres[0], d2)
+    t = np.empty(n)
     for j in range(1, k_count):
         total = 0.0
         for i in range(n):
             prob[i] = d2[i] * counts[i]
             total += prob[i]
         centres[j] = x[_draw(prob if total > 0 else counts, uniforms[j])]
+        _sq_distances(xt, centres[j], t)
         for i in range(n):
-            t = 0.0
-            for a in range(d):
-                t += (x[i, a] - centres[j, a]) ** 2
-            d2[i] = min(d2[i], t)
+            d2[i] = min(d2[i], t[i])
     label = np.empty(n, dtype=np.int64)
     mass = np.empty(k_count)
     sums = np.empty((k_count, d))
-    xt = np.ascontiguousarray(x.T)
     best = np.empty(n)
     for step in range(n_lloyd + 1):
         _label_nearest(xt, centres, label, best)
@@ -615,6 +627,72 @@ def histogram(values, weights, lo, step, out):
                 out[int(j)] += 1.0
             else:
                 out[int(j)] += weights[i]
+
+
+@njit(**JIT)
+def kittler_terms(h, hc, hcc, total, total_c, total_cc, step, terms, ok):
+    """Terms of the Kittler-Illingworth criterion at each split ``j`` (after bin ``j``) of a
+    histogram ``h`` (B,) of bin centres ``c``: ``hc = h c``, ``hcc = hc c``, their totals
+    (NumPy's sums). Into ``terms`` (4, B - 1): each side's variance (plus ``step^2 / 12``)
+    and share of ``total``, where both sides hold >= 5 % of it (``ok``), else 1. Sides by
+    running sums in bin order (``numpy.cumsum``), the arithmetic in NumPy's order. Returns
+    True if any split is ok."""
+    quantum = step * step / 12
+    any_ok = False
+    p1 = h[0]
+    s1 = hc[0]
+    q1 = hcc[0]
+    for j in range(h.shape[0] - 1):
+        if j > 0:
+            p1 += h[j]
+            s1 += hc[j]
+            q1 += hcc[j]
+        p2 = total - p1
+        s2 = total_c - s1
+        q2 = total_cc - q1
+        ok[j] = p1 >= 0.05 * total and p2 >= 0.05 * total
+        if ok[j]:
+            any_ok = True
+            m1 = s1 / p1
+            m2 = s2 / p2
+            terms[0, j] = max(q1 / p1 - m1 * m1, 0.0) + quantum
+            terms[1, j] = max(q2 / p2 - m2 * m2, 0.0) + quantum
+            terms[2, j] = p1 / total
+            terms[3, j] = p2 / total
+        else:
+            terms[:, j] = 1.0
+    return any_ok
+
+
+@njit(**JIT)
+def kittler_pick(terms, logs, ok):
+    """The first ok split of least ``f1 ln(v1) / 2 + f2 ln(v2) / 2 - f1 ln f1 - f2 ln f2``
+    (``terms`` = v1, v2, f1, f2 from :func:`kittler_terms`, ``logs`` their logarithms)."""
+    best = math.inf
+    pick = -1
+    for j in range(ok.shape[0]):
+        if ok[j]:
+            f1 = terms[2, j]
+            f2 = terms[3, j]
+            crit = f1 * logs[0, j] / 2 + f2 * logs[1, j] / 2 - f1 * logs[2, j] - f2 * logs[3, j]
+            if crit < best or pick < 0:
+                best = crit
+                pick = j
+    return pick
+
+
+@njit(**JIT)
+def lowest_bin(values, edges, lo, hi):
+    """The bin of least ``values`` (B,) whose centre (between ``edges`` (B + 1,)) lies in
+    [lo, hi], the last of equals; -1 if none does."""
+    best = math.inf
+    pick = -1
+    for j in range(values.shape[0] - 1, -1, -1):
+        centre = 0.5 * (edges[j + 1] + edges[j])
+        if lo <= centre <= hi and (values[j] < best or pick < 0):
+            best = values[j]
+            pick = j
+    return pick
 
 
 @njit(**JIT)

@@ -63,7 +63,8 @@ cast).
 Full-resolution pixels are classified through a look-up table over quantised
 ``(u1, u2, w - f)`` (:func:`lookup_table`), inside one Numba pass that also counts per cell
 (:mod:`rockrotate.kernels`). The fit runs on a few thousand tube pixels, binned for EM; its
-kernels (EM, k-means++ start, binning, illumination field) are :mod:`rockrotate.gmm`.
+kernels (EM, k-means++ start, binning, illumination field, the shade floors' histograms) are
+:mod:`rockrotate.gmm`.
 """
 from __future__ import annotations
 
@@ -678,12 +679,15 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
     Returns the mixture's means, covariances and weights, and the samples' features under
     their final fields (N, 3)."""
     rng = np.random.default_rng(seed)
+    # the samples' features under their current fields (:func:`_corrected`), in one buffer
+    feat = np.concatenate([s.feat for s in samples])
+    rows = np.cumsum([0] + [s.feat.shape[0] for s in samples])
 
-    def corrected():
-        parts = [_corrected(s.feat, s.design, s.coef) for s in samples]
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    def correct():
+        for s, a, b in zip(samples, rows[:-1], rows[1:]):
+            np.subtract(s.feat[:, 2], s.design @ s.coef, out=feat[a:b, 2])
 
-    feat = corrected()
+    correct()
     x, counts = _binned(feat)
     points = [_field_points(s) for s in samples]
     means, covs, weights = _kmeans_pp(x, counts, n_components, rng)
@@ -693,7 +697,7 @@ def _fit_mixture(samples: list[_Sample], *, seed: int, n_components: int = N_COM
             # the first image's field has no constant (the mixture's w is relative to it)
             s.coef = _field(s, p, means, covs, weights, fixed_constant=(s is samples[0]),
                             rounds=1)
-        feat = corrected()
+        correct()
         x, counts = _binned(feat)
     means, covs, weights = _em(x, counts, means, covs, weights, n_iter=EM_ITERATIONS[-1])
     return means, covs, weights, feat
@@ -1124,6 +1128,8 @@ def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float |
     Bayes error of that model).
     J. Kittler and J. Illingworth, Pattern Recognition 19, 41 (1986).
     """
+    from .gmm import kittler_pick, kittler_terms
+
     edges = np.arange(lo, hi + step, step)
     h = _histogram(values, weights, lo, step, edges.size - 1)   # numpy.histogram's bins
     total = h.sum()
@@ -1132,24 +1138,14 @@ def _minimum_error_threshold(values, lo, hi, step=0.02, weights=None) -> float |
     c = 0.5 * (edges[1:] + edges[:-1])
     hc = h * c
     hcc = hc * c
-    p1 = np.cumsum(h)[:-1]
-    p2 = total - p1
-    s1 = np.cumsum(hc)[:-1]
-    s2 = hc.sum() - s1
-    q1 = np.cumsum(hcc)[:-1]
-    q2 = hcc.sum() - q1
-    # each side must hold a real population (>= 5 %): a lone tail has a tiny variance and
-    # would win the criterion without being a class
-    ok = (p1 >= 0.05 * total) & (p2 >= 0.05 * total)
-    if not np.any(ok):
+    # per split: each side's variance (plus the bin's) and share, where both sides hold a
+    # real population (>= 5 %: a lone tail has a tiny variance and would win the criterion
+    # without being a class)
+    terms = np.empty((4, h.size - 1))
+    ok = np.empty(h.size - 1, dtype=np.bool_)
+    if not kittler_terms(h, hc, hcc, total, hc.sum(), hcc.sum(), step, terms, ok):
         return None
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v1 = np.maximum(q1 / p1 - (s1 / p1) ** 2, 0) + step * step / 12
-        v2 = np.maximum(q2 / p2 - (s2 / p2) ** 2, 0) + step * step / 12
-        f1, f2 = p1 / total, p2 / total
-        j = f1 * np.log(v1) / 2 + f2 * np.log(v2) / 2 - f1 * np.log(f1) - f2 * np.log(f2)
-    j[~ok] = np.inf
-    return float(edges[1:-1][int(np.argmin(j))])
+    return float(edges[1 + kittler_pick(terms, np.log(terms), ok)])
 
 
 def _single_colour(means, covs, weights, core, colors, flat):
@@ -1213,7 +1209,7 @@ def _shade_floors(x, means, covs, weights, classes, k1, k2, flat) -> list[float]
     for label, k in ((1, k1 if classes[k1] == 1 else k2), (2, k2 if classes[k2] == 2 else k1)):
         lo = means[k, 2] - 3.0
         mine = side == label
-        values = x[mine, 2]
+        values = x[:, 2][mine]
         deepest = means[k, 2] - FLOOR_DEPTH
         t = _minimum_error_threshold(values, lo, means[k, 2] + 1.0,
                                      weights=None if solid is None else solid[mine])
@@ -1248,14 +1244,12 @@ def _density_valley(values, lo, hi, step=0.02) -> float | None:
         return None
     pad = 3.0 * VALLEY_SMOOTH
     edges = np.arange(lo - pad, hi + pad + step, step)
+    from .gmm import lowest_bin
+
     hist = _histogram(values, None, edges[0], step, edges.size - 1)
     smooth = np.convolve(hist, _valley_kernel(step), mode="same")
-    centres = 0.5 * (edges[1:] + edges[:-1])
-    window = np.flatnonzero((centres >= lo) & (centres <= hi))
-    if window.size == 0:
-        return None
-    j = window[::-1][int(np.argmin(smooth[window][::-1]))]   # ties: the brightest
-    return float(centres[j])
+    j = lowest_bin(smooth, edges, lo, hi)   # ties: the brightest
+    return None if j < 0 else float(0.5 * (edges[j + 1] + edges[j]))
 
 
 # --------------------------------------------------------------------------- public
