@@ -116,7 +116,9 @@ _MODEL_VERSION = 1
 # --------------------------------------------------------------------------- features
 def _srgb_to_linear(v):
     v = np.asarray(v, dtype=np.float64)
-    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+    out = np.divide(v, 12.92, out=np.empty_like(v))
+    # the power (the costly part) only where it is taken
+    return np.power((v + 0.055) / 1.055, 2.4, out=out, where=~(v <= 0.04045))
 
 
 @functools.lru_cache(maxsize=4)
