@@ -358,7 +358,7 @@ def bin_points(x, size, max_cells, means, counts):
     if n == 0:
         return -1
     # grid indices floor(x / size), in loops over the flat coordinates that vectorise
-    flat = x.reshape(-1)
+    flat = np.ascontiguousarray(x).reshape(-1)
     q = np.empty(3 * n)
     for i in range(n):
         q[3 * i] = np.floor(flat[3 * i] / size[0])
