@@ -1,11 +1,15 @@
 """Numba kernels of the colour-model fit (:mod:`rockrotate.segment`): a weighted Gaussian
-mixture by EM, its k-means++ start, binning of the sample, the illumination field, and the
-look-up table's "neither" rule (:func:`lut_neither`).
+mixture by EM, its k-means++ start, binning of the sample, the illumination field, the shade
+floors' histograms and thresholds, and the look-up table's "neither" rule
+(:func:`lut_neither`).
 
 Kernels take plain arrays, return status codes or counts, never raise, and keep ``.py_func``
-as the plain-Python version for tests. Every per-point loop goes through
-:func:`_component_scores` (one point's log densities under every component) or its all-points
-form :func:`_all_scores` (the same arithmetic, vectorised over the points).
+as the plain-Python version for tests. Every per-point loop over mixture densities goes
+through :func:`_component_scores` (one point's log densities under every component) or its
+all-points form :func:`_all_scores` (the same arithmetic, vectorised over the points). Kernels
+that replace NumPy steps keep NumPy's arithmetic order (sums in element order, products as
+written), so the fit's results stay the same to the bit; the transcendental functions stay
+where they were (libm in the kernels, NumPy's in :mod:`rockrotate.segment`).
 """
 from __future__ import annotations
 
@@ -16,7 +20,8 @@ from numba import njit
 
 from .kernels import JIT
 
-__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither"]
+__all__ = ["gmm_log_resp", "gmm_em", "kmeans_init", "bin_points", "field_fit", "lut_neither",
+           "nearer_first", "histogram", "kittler_terms", "kittler_pick", "lowest_bin"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -65,6 +70,13 @@ def _normalise(covs, weights, precisions, log_norms):
 
 
 @njit(**JIT)
+def _exp_rel(e):
+    """``exp(e)`` of a score relative to the point's largest: 1 for the largest itself
+    (``e == 0``) without the call, which is most of the fit's time."""
+    return 1.0 if e == 0.0 else math.exp(e)
+
+
+@njit(**JIT)
 def gmm_log_resp(x, means, precisions, log_norms, log_r):
     """Log responsibilities of a Gaussian mixture, in place; returns the mean log-likelihood.
 
@@ -78,7 +90,7 @@ def gmm_log_resp(x, means, precisions, log_norms, log_r):
         top = _component_scores(x, i, means, precisions, log_norms, log_r[i])
         acc = 0.0
         for k in range(k_count):
-            acc += math.exp(log_r[i, k] - top)
+            acc += _exp_rel(log_r[i, k] - top)
         ll = top + math.log(acc)
         for k in range(k_count):
             log_r[i, k] -= ll
@@ -147,6 +159,7 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
         _all_scores(xt, means, precisions, log_norms, resp)
         total = 0.0
         count_total = 0.0
+        judged = it < n_iter   # the last iteration's likelihood decides nothing
         for i in range(n):
             top = -1e300
             for k in range(k_count):
@@ -155,11 +168,12 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
             acc = 0.0
             for k in range(k_count):
                 e = resp[k, i] - top
-                e = math.exp(e) if e > _NEGLIGIBLE else 0.0
+                e = _exp_rel(e) if e > _NEGLIGIBLE else 0.0
                 resp[k, i] = e
                 acc += e
             c = counts[i]
-            total += (top + math.log(acc)) * c
+            if judged:
+                total += (top + math.log(acc)) * c
             count_total += c
             scale = c / acc
             for k in range(k_count):
@@ -212,18 +226,38 @@ def gmm_em(x, counts, means, covs, weights, reg, n_iter, tol):
 
 
 @njit(**JIT)
-def _nearest(x, i, centres):
-    best = 0
-    best_d = 1e300
+def _sq_distances(xt, centre, out):
+    """``out[i] = (t0^2 + t1^2) + t2^2``, ``t = xt[:, i] - centre``: squared distances of
+    the points ``xt`` (3, N) to ``centre`` (3,)."""
+    for i in range(xt.shape[1]):
+        t0 = xt[0, i] - centre[0]
+        t1 = xt[1, i] - centre[1]
+        t2 = xt[2, i] - centre[2]
+        out[i] = t0 * t0 + t1 * t1 + t2 * t2
+
+
+@njit(**JIT)
+def _label_nearest(xt, centres, label, best):
+    """``label[i]``: the first of the ``centres`` (K, 3) nearest to point ``xt[:, i]`` (3, N)
+    in squared distance (``(t0^2 + t1^2) + t2^2``), centre by centre (a loop over the points
+    that vectorises); ``best`` (N,) is scratch."""
+    x0 = xt[0]
+    x1 = xt[1]
+    x2 = xt[2]
+    label[:] = 0
+    best[:] = 1e300
     for j in range(centres.shape[0]):
-        dd = 0.0
-        for a in range(x.shape[1]):
-            t = x[i, a] - centres[j, a]
-            dd += t * t
-        if dd < best_d:
-            best_d = dd
-            best = j
-    return best, best_d
+        c0 = centres[j, 0]
+        c1 = centres[j, 1]
+        c2 = centres[j, 2]
+        for i in range(xt.shape[1]):
+            t0 = x0[i] - c0
+            t1 = x1[i] - c1
+            t2 = x2[i] - c2
+            dd = t0 * t0 + t1 * t1 + t2 * t2
+            nearer = dd < best[i]
+            best[i] = dd if nearer else best[i]
+            label[i] = j if nearer else label[i]
 
 
 @njit(**JIT)
@@ -244,7 +278,8 @@ def _draw(prob, u):
 
 @njit(**JIT)
 def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
-    """k-means++ start of a mixture of ``K = uniforms.size`` components, in place.
+    """k-means++ start of a mixture of ``K = uniforms.size`` components on points ``x``
+    (N, 3), in place.
 
     Centres drawn with probability ``counts`` (first) and ``counts * squared distance to the
     nearest centre`` (the rest), using the uniform numbers ``uniforms`` (K,); then
@@ -253,31 +288,27 @@ def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
     """
     n, d = x.shape
     k_count = uniforms.shape[0]
+    xt = np.ascontiguousarray(x.T)
     prob = counts.copy()
     centres[0] = x[_draw(prob, uniforms[0])]
     d2 = np.empty(n)
-    for i in range(n):
-        t = 0.0
-        for a in range(d):
-            t += (x[i, a] - centres[0, a]) ** 2
-        d2[i] = t
+    _sq_distances(xt, centres[0], d2)
+    t = np.empty(n)
     for j in range(1, k_count):
         total = 0.0
         for i in range(n):
             prob[i] = d2[i] * counts[i]
             total += prob[i]
         centres[j] = x[_draw(prob if total > 0 else counts, uniforms[j])]
+        _sq_distances(xt, centres[j], t)
         for i in range(n):
-            t = 0.0
-            for a in range(d):
-                t += (x[i, a] - centres[j, a]) ** 2
-            d2[i] = min(d2[i], t)
+            d2[i] = min(d2[i], t[i])
     label = np.empty(n, dtype=np.int64)
     mass = np.empty(k_count)
     sums = np.empty((k_count, d))
+    best = np.empty(n)
     for step in range(n_lloyd + 1):
-        for i in range(n):
-            label[i] = _nearest(x, i, centres)[0]
+        _label_nearest(xt, centres, label, best)
         if step == n_lloyd:
             break
         mass[:] = 0.0
@@ -320,31 +351,50 @@ def kmeans_init(x, counts, uniforms, reg, n_lloyd, centres, covs, weights):
 def bin_points(x, size, max_cells, means, counts):
     """Collapse points ``x`` (N, 3) onto a grid of cells of ``size`` (3,): per occupied cell
     the mean of its points into ``means`` (N, 3) and their number into ``counts`` (N,), cells
-    in lexicographic order of their grid index. Returns the number of cells, or -1 when the points span more
-    than ``max_cells`` grid cells (the caller bins another way)."""
+    in lexicographic order of their grid index. Returns the number of cells, or -1 when the
+    points span more than ``max_cells`` grid cells or lie 1e9 cells or more from the origin
+    (the caller bins another way)."""
     n = x.shape[0]
-    lo = np.empty(3, dtype=np.int64)
-    span = np.empty(3, dtype=np.int64)
-    idx = np.empty((n, 3), dtype=np.int64)
-    for a in range(3):
-        mn = 1 << 62
-        mx = -(1 << 62)
-        for i in range(n):
-            v = int(math.floor(x[i, a] / size[a]))
-            idx[i, a] = v
-            mn = min(mn, v)
-            mx = max(mx, v)
-        lo[a] = mn
-        span[a] = mx - mn + 1
-    if n == 0 or span[0] * span[1] * span[2] > max_cells:
+    if n == 0:
         return -1
-    cell_of = np.full(span[0] * span[1] * span[2], -1, dtype=np.int64)
+    # grid indices floor(x / size), in loops over the flat coordinates that vectorise
+    flat = np.ascontiguousarray(x).reshape(-1)
+    q = np.empty(3 * n)
+    for i in range(n):
+        q[3 * i] = np.floor(flat[3 * i] / size[0])
+        q[3 * i + 1] = np.floor(flat[3 * i + 1] / size[1])
+        q[3 * i + 2] = np.floor(flat[3 * i + 2] / size[2])
+    near = True
+    for j in range(3 * n):
+        near &= abs(q[j]) < 1e9
+    if not near:
+        return -1
+    idx = np.empty(3 * n, dtype=np.int32)
+    for j in range(3 * n):
+        idx[j] = np.int32(q[j])
+    lo0 = hi0 = idx[0]
+    lo1 = hi1 = idx[1]
+    lo2 = hi2 = idx[2]
+    for i in range(n):
+        lo0 = min(lo0, idx[3 * i])
+        hi0 = max(hi0, idx[3 * i])
+        lo1 = min(lo1, idx[3 * i + 1])
+        hi1 = max(hi1, idx[3 * i + 1])
+        lo2 = min(lo2, idx[3 * i + 2])
+        hi2 = max(hi2, idx[3 * i + 2])
+    span1 = np.int64(hi1 - lo1) + 1
+    span2 = np.int64(hi2 - lo2) + 1
+    n_cells = (np.int64(hi0 - lo0) + 1) * span1 * span2
+    if n_cells > max_cells:
+        return -1
+    cell_of = np.full(n_cells, -1, dtype=np.int32)
     key = np.empty(n, dtype=np.int64)
     for i in range(n):
-        key[i] = ((idx[i, 0] - lo[0]) * span[1] + idx[i, 1] - lo[1]) * span[2] + idx[i, 2] - lo[2]
+        key[i] = (((idx[3 * i] - lo0) * span1 + (idx[3 * i + 1] - lo1)) * span2
+                  + (idx[3 * i + 2] - lo2))
         cell_of[key[i]] = 0
     m = 0
-    for c in range(cell_of.shape[0]):    # cells numbered in key order
+    for c in range(n_cells):    # cells numbered in key order
         if cell_of[c] == 0:
             cell_of[c] = m
             counts[m] = 0.0
@@ -355,11 +405,13 @@ def bin_points(x, size, max_cells, means, counts):
     for i in range(n):
         c = cell_of[key[i]]
         counts[c] += 1.0
-        for a in range(3):
-            means[c, a] += x[i, a]
+        means[c, 0] += x[i, 0]
+        means[c, 1] += x[i, 1]
+        means[c, 2] += x[i, 2]
     for c in range(m):
-        for a in range(3):
-            means[c, a] /= counts[c]
+        means[c, 0] /= counts[c]
+        means[c, 1] /= counts[c]
+        means[c, 2] /= counts[c]
     return m
 
 
@@ -394,6 +446,40 @@ def _solve_spd(a, b, out):
 
 
 @njit(**JIT)
+def _pair_sums(rows, w, first, second, out):
+    """``out[p] = sum_i w[i] (rows[first[p], i] rows[second[p], i])``, each summed in point
+    order from 0; four sums at a time (independent chains the processor overlaps)."""
+    n = w.shape[0]
+    n_out = out.shape[0]
+    p = 0
+    while p < n_out:
+        if p + 4 <= n_out:
+            a0, b0 = rows[first[p]], rows[second[p]]
+            a1, b1 = rows[first[p + 1]], rows[second[p + 1]]
+            a2, b2 = rows[first[p + 2]], rows[second[p + 2]]
+            a3, b3 = rows[first[p + 3]], rows[second[p + 3]]
+            s0 = s1 = s2 = s3 = 0.0
+            for i in range(n):
+                w_i = w[i]
+                s0 += w_i * (a0[i] * b0[i])
+                s1 += w_i * (a1[i] * b1[i])
+                s2 += w_i * (a2[i] * b2[i])
+                s3 += w_i * (a3[i] * b3[i])
+            out[p] = s0
+            out[p + 1] = s1
+            out[p + 2] = s2
+            out[p + 3] = s3
+            p += 4
+        else:
+            a0, b0 = rows[first[p]], rows[second[p]]
+            s0 = 0.0
+            for i in range(n):
+                s0 += w[i] * (a0[i] * b0[i])
+            out[p] = s0
+            p += 1
+
+
+@njit(**JIT)
 def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, huber_steps,
               huber_k):
     """Illumination field of one image under a mixture, in place on ``coef`` (T,).
@@ -405,6 +491,9 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
     deviations (terms before ``first_term`` stay 0: the first image's field has no
     constant). feat : (N, 3); design : (N, T). Returns 0, or -1 if a covariance or the
     normal equations are singular (``coef`` then holds the last good field).
+
+    Sums over the samples run in sample order; the loops go term by term over the samples
+    (the design transposed), which vectorises.
     """
     n = feat.shape[0]
     k_count = means.shape[0]
@@ -416,61 +505,74 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
     inv_var = np.empty(k_count)
     for k in range(k_count):
         inv_var[k] = 1.0 / covs[k, 2, 2]
-    xs = np.empty((3, n))              # corrected features, one row per feature
+    terms = np.empty((t_count + 1, n))   # the design's terms, one row each, and a row of 1
+    for i in range(n):
+        for t in range(t_count):
+            terms[t, i] = design[i, t]
+        terms[t_count, i] = 1.0
+    xs = np.empty((3, n))                # corrected features, one row per feature
+    for i in range(n):
+        xs[0, i] = feat[i, 0]
+        xs[1, i] = feat[i, 1]
     scores = np.empty((k_count, n))
     weight = np.empty(n)
+    root_weight = np.empty(n)
     target = np.empty(n)
     wr = np.empty(n)
+    wt = np.empty(n)
+    acc = np.empty(n)
     m = t_count - first_term
+    # the normal matrix's lower triangle (pairs of fitted terms), then the right-hand side
+    # (each fitted term times the row of 1: d * 1 == d exactly)
     n_pairs = m * (m + 1) // 2
-    outer = np.empty((n, n_pairs))     # the design's products, lower triangle, per sample
-    for i in range(n):
-        p = 0
-        for a in range(m):
-            for b in range(a + 1):
-                outer[i, p] = design[i, first_term + a] * design[i, first_term + b]
-                p += 1
+    first = np.empty(n_pairs, dtype=np.int64)
+    second = np.empty(n_pairs, dtype=np.int64)
+    p = 0
+    for a in range(m):
+        for b in range(a + 1):
+            first[p] = first_term + a
+            second[p] = first_term + b
+            p += 1
+    rhs_first = np.arange(first_term, t_count)
+    rhs_second = np.full(m, t_count)
     packed = np.empty(n_pairs)
     normal = np.empty((m, m))
     rhs = np.empty(m)
     sol = np.empty(m)
     for _ in range(rounds):
+        acc[:] = 0.0
+        for t in range(t_count):
+            c = coef[t]
+            row = terms[t]
+            for i in range(n):
+                acc[i] += row[i] * c
         for i in range(n):
-            shift = 0.0
-            for t in range(t_count):
-                shift += design[i, t] * coef[t]
-            xs[0, i] = feat[i, 0]
-            xs[1, i] = feat[i, 1]
-            xs[2, i] = feat[i, 2] - shift
+            xs[2, i] = feat[i, 2] - acc[i]
         _all_scores(xs, means, precisions, log_norms, scores)
         for i in range(n):
             top = -1e300
             for k in range(k_count):
                 if scores[k, i] > top:
                     top = scores[k, i]
-            acc = 0.0
+            total = 0.0
             wi = 0.0
             mi = 0.0
             for k in range(k_count):
                 e = scores[k, i] - top
                 if e > _NEGLIGIBLE:
-                    e = math.exp(e)
-                    acc += e
+                    e = _exp_rel(e)
+                    total += e
                     wi += e * inv_var[k]
                     mi += e * means[k, 2] * inv_var[k]
-            weight[i] = wi / acc
+            weight[i] = wi / total
             target[i] = feat[i, 2] - mi / wi
             wr[i] = weight[i]
+            root_weight[i] = math.sqrt(weight[i])
         for _ in range(huber_steps):
-            packed[:] = 0.0
-            rhs[:] = 0.0
+            _pair_sums(terms, wr, first, second, packed)
             for i in range(n):
-                w_i = wr[i]
-                for p in range(n_pairs):
-                    packed[p] += w_i * outer[i, p]
-                wt = w_i * target[i]
-                for a in range(m):
-                    rhs[a] += wt * design[i, first_term + a]
+                wt[i] = wr[i] * target[i]
+            _pair_sums(terms, wt, rhs_first, rhs_second, rhs)
             p = 0
             for a in range(m):
                 for b in range(a + 1):
@@ -479,11 +581,14 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
                     p += 1
             if _solve_spd(normal, rhs, sol) < 0:
                 return -1
+            acc[:] = 0.0
+            for a in range(m):
+                c = sol[a]
+                row = terms[first_term + a]
+                for i in range(n):
+                    acc[i] += row[i] * c
             for i in range(n):
-                fit = 0.0
-                for a in range(m):
-                    fit += design[i, first_term + a] * sol[a]
-                z = abs(target[i] - fit) * math.sqrt(weight[i])
+                z = abs(target[i] - acc[i]) * root_weight[i]
                 wr[i] = weight[i] if z <= huber_k else weight[i] * huber_k / max(z, 1e-12)
         for t in range(first_term):
             coef[t] = 0.0
@@ -491,6 +596,103 @@ def field_fit(feat, design, means, covs, weights, coef, first_term, rounds, hube
             coef[first_term + a] = sol[a]
     return 0
 
+
+
+@njit(**JIT)
+def nearer_first(x, centres, precision, out):
+    """``out[i]``: point i's chromaticity ``x[i, :2]`` is at least as near the first of the
+    ``centres`` (2, 2) as the second, by the squared distance under ``precision`` (2, 2)
+    (``p00 d0^2 + 2 p01 d0 d1 + p11 d1^2``, in that order). out : (N,) bool."""
+    p00 = precision[0, 0]
+    p01 = 2.0 * precision[0, 1]
+    p11 = precision[1, 1]
+    for i in range(x.shape[0]):
+        a0 = x[i, 0] - centres[0, 0]
+        a1 = x[i, 1] - centres[0, 1]
+        b0 = x[i, 0] - centres[1, 0]
+        b1 = x[i, 1] - centres[1, 1]
+        out[i] = (p00 * (a0 * a0) + p01 * a0 * a1 + p11 * (a1 * a1)
+                  <= p00 * (b0 * b0) + p01 * b0 * b1 + p11 * (b1 * b1))
+
+
+@njit(**JIT)
+def histogram(values, weights, lo, step, out):
+    """Add ``weights[i]`` (``weights`` None: 1) to bin ``floor((values[i] - lo) / step)`` of
+    ``out`` (B,) where that lies in [0, B), in point order (``numpy.bincount``'s sums)."""
+    n_bins = out.shape[0]
+    for i in range(values.shape[0]):
+        j = np.floor((values[i] - lo) / step)
+        if j >= 0 and j < n_bins:
+            if weights is None:
+                out[int(j)] += 1.0
+            else:
+                out[int(j)] += weights[i]
+
+
+@njit(**JIT)
+def kittler_terms(h, hc, hcc, total, total_c, total_cc, step, terms, ok):
+    """Terms of the Kittler-Illingworth criterion at each split ``j`` (after bin ``j``) of a
+    histogram ``h`` (B,) of bin centres ``c``: ``hc = h c``, ``hcc = hc c``, their totals
+    (NumPy's sums). Into ``terms`` (4, B - 1): each side's variance (plus ``step^2 / 12``)
+    and share of ``total``, where both sides hold >= 5 % of it (``ok``), else 1. Sides by
+    running sums in bin order (``numpy.cumsum``), the arithmetic in NumPy's order. Returns
+    True if any split is ok."""
+    quantum = step * step / 12
+    any_ok = False
+    p1 = h[0]
+    s1 = hc[0]
+    q1 = hcc[0]
+    for j in range(h.shape[0] - 1):
+        if j > 0:
+            p1 += h[j]
+            s1 += hc[j]
+            q1 += hcc[j]
+        p2 = total - p1
+        s2 = total_c - s1
+        q2 = total_cc - q1
+        ok[j] = p1 >= 0.05 * total and p2 >= 0.05 * total
+        if ok[j]:
+            any_ok = True
+            m1 = s1 / p1
+            m2 = s2 / p2
+            terms[0, j] = max(q1 / p1 - m1 * m1, 0.0) + quantum
+            terms[1, j] = max(q2 / p2 - m2 * m2, 0.0) + quantum
+            terms[2, j] = p1 / total
+            terms[3, j] = p2 / total
+        else:
+            terms[:, j] = 1.0
+    return any_ok
+
+
+@njit(**JIT)
+def kittler_pick(terms, logs, ok):
+    """The first ok split of least ``f1 ln(v1) / 2 + f2 ln(v2) / 2 - f1 ln f1 - f2 ln f2``
+    (``terms`` = v1, v2, f1, f2 from :func:`kittler_terms`, ``logs`` their logarithms)."""
+    best = math.inf
+    pick = -1
+    for j in range(ok.shape[0]):
+        if ok[j]:
+            f1 = terms[2, j]
+            f2 = terms[3, j]
+            crit = f1 * logs[0, j] / 2 + f2 * logs[1, j] / 2 - f1 * logs[2, j] - f2 * logs[3, j]
+            if crit < best or pick < 0:
+                best = crit
+                pick = j
+    return pick
+
+
+@njit(**JIT)
+def lowest_bin(values, edges, lo, hi):
+    """The bin of least ``values`` (B,) whose centre (between ``edges`` (B + 1,)) lies in
+    [lo, hi], the last of equals; -1 if none does."""
+    best = math.inf
+    pick = -1
+    for j in range(values.shape[0] - 1, -1, -1):
+        centre = 0.5 * (edges[j + 1] + edges[j])
+        if lo <= centre <= hi and (values[j] < best or pick < 0):
+            best = values[j]
+            pick = j
+    return pick
 
 
 @njit(**JIT)
