@@ -1,4 +1,5 @@
-"""Colour model: features, persistence, calibration, pinned colours, the LUT kernel."""
+"""Colour model: features, persistence, calibration, pinned colours, the LUT kernel, sRGB
+decoding, the noise quadrature and the shade floors' threshold and valley."""
 import json
 import math
 
@@ -6,9 +7,10 @@ import numpy as np
 import pytest
 
 from rockrotate.errors import RockrotateError
-from rockrotate.segment import (SHADE_RANGE, ColourModel, _minimum_error_threshold,
-                                _noise_levels, _noise_spread, calibrate, features, lookup_table,
-                                parse_colors)
+from rockrotate.segment import (SHADE_RANGE, VALLEY_SMOOTH, ColourModel, _density_valley,
+                                _minimum_error_threshold, _noise_levels, _noise_quadrature,
+                                _noise_spread, _srgb_to_linear, calibrate, features,
+                                lookup_table, parse_colors)
 
 TUBE = dict(length_px=800, height_px=200)
 
@@ -513,3 +515,119 @@ def test_the_darker_of_one_hue_reads_alike_however_the_fit_splits_it(rng):
     assert abs(darks[0][2] - darks[1][2]) < LIT_ABOVE_CORE
     assert abs(darks[0][1] - darks[1][1]) < 1.0 / axes[3]
     assert np.mean(tables[0] == tables[1]) >= 0.95
+
+
+def _srgb_formula(v):
+    """IEC 61966-2-1 decoding of sRGB values ``v`` in [0, 1] to linear light, as written."""
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_srgb_decoding_is_the_srgb_formula_to_the_bit(bits):
+    # every 8- and 16-bit value, the branch point and the value just above it
+    v = np.r_[np.arange(2 ** bits) / (2 ** bits - 1), 0.04045, np.nextafter(0.04045, 1.0)]
+    got = _srgb_to_linear(v)
+    np.testing.assert_array_equal(got, _srgb_formula(v))
+    assert got[0] == 0.0 and np.all(np.diff(got[:-2]) > 0)
+    assert got[-2] == 0.04045 / 12.92 != got[-1]
+
+
+def test_srgb_decoding_of_values_outside_0_1_does_not_warn():
+    v = np.array([[-1.0, -0.1, -0.055, -0.0], [0.5, 1.0, 1.5, 40.0]])
+    before = v.copy()
+    with np.errstate(all="raise"):     # a negative base's power would raise 'invalid'
+        got = _srgb_to_linear(v)
+    np.testing.assert_array_equal(v, before)
+    # the linear segment goes on below 0, the power law above 1
+    np.testing.assert_array_equal(got[0], v[0] / 12.92)
+    np.testing.assert_array_equal(got[1], ((v[1] + 0.055) / 1.055) ** 2.4)
+    assert _srgb_to_linear([0.5, 0.02]).tolist() == _srgb_formula(np.array([0.5, 0.02])).tolist()
+
+
+def test_noise_quadrature_is_hermegauss_computed_once_and_read_only():
+    nodes, wts = np.polynomial.hermite_e.hermegauss(24)
+    values, got_nodes, got_wts = _noise_quadrature()
+    np.testing.assert_array_equal(got_nodes, nodes)
+    np.testing.assert_array_equal(got_wts, wts / wts.sum())
+    np.testing.assert_array_equal(values, np.linspace(0.0, 1.0, 256))
+    # weights of a standard normal: its moments 1, 0, 1, 3 (24 nodes are exact to degree 47)
+    for k, moment in enumerate([1.0, 0.0, 1.0, 0.0, 3.0]):
+        assert got_wts @ got_nodes ** k == pytest.approx(moment, abs=1e-13)
+    assert all(a is b for a, b in zip(_noise_quadrature(), (values, got_nodes, got_wts)))
+    for a in (values, got_nodes, got_wts):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0.0
+    # and a fit's use of them leaves them as computed
+    _noise_spread(np.array([-4.0, -1.0, 0.0]), np.array([0.01, 0.05, 0.2]))
+    np.testing.assert_array_equal(_noise_quadrature()[1], nodes)
+    np.testing.assert_array_equal(_noise_quadrature()[2], wts / wts.sum())
+
+
+def _kittler_numpy(values, lo, hi, step, weights):
+    """The Kittler-Illingworth threshold in NumPy: floor bins, cumulative sums, argmin."""
+    edges = np.arange(lo, hi + step, step)
+    idx = np.floor((values - lo) / step)
+    inside = (idx >= 0) & (idx < edges.size - 1)
+    h = np.bincount(idx[inside].astype(np.int64),
+                    None if weights is None else weights[inside], minlength=edges.size - 1)
+    total = h.sum()
+    if total < 50:
+        return None
+    c = 0.5 * (edges[1:] + edges[:-1])
+    hc = h * c
+    p1, s1, q1 = np.cumsum(h)[:-1], np.cumsum(hc)[:-1], np.cumsum(hc * c)[:-1]
+    p2, s2, q2 = total - p1, hc.sum() - s1, (hc * c).sum() - q1
+    ok = (p1 >= 0.05 * total) & (p2 >= 0.05 * total)
+    if not ok.any():
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v1 = np.maximum(q1 / p1 - (s1 / p1) ** 2, 0) + step * step / 12
+        v2 = np.maximum(q2 / p2 - (s2 / p2) ** 2, 0) + step * step / 12
+        f1, f2 = p1 / total, p2 / total
+        j = f1 * np.log(v1) / 2 + f2 * np.log(v2) / 2 - f1 * np.log(f1) - f2 * np.log(f2)
+    return float(edges[1:-1][np.argmin(np.where(ok, j, np.inf))])
+
+
+def test_minimum_error_threshold_is_the_numpy_criterions_to_the_bit(rng):
+    # two shade populations of random sizes and spreads, unweighted and weighted, on and off
+    # the bin edges; a lone bin (no split with 5 % each side) and too few values: None
+    for _ in range(20):
+        n1, n2 = rng.integers(30, 3000, 2)
+        x = np.r_[rng.normal(rng.uniform(-3, -2), rng.uniform(0.05, 0.4), n1),
+                  rng.normal(rng.uniform(-2, -1), rng.uniform(0.05, 0.4), n2)]
+        x[::7] = np.round(x[::7] / 0.02) * 0.02
+        for weights in (None, rng.random(x.size)):
+            assert (_minimum_error_threshold(x, -3.5, -0.5, weights=weights)
+                    == _kittler_numpy(x, -3.5, -0.5, 0.02, weights))
+    assert _minimum_error_threshold(np.full(100, -1.0), -3.5, -0.5) is None
+    assert _minimum_error_threshold(np.linspace(-3, -1, 49), -3.5, -0.5) is None
+
+
+def _valley_numpy(values, lo, hi, step):
+    pad = 3.0 * VALLEY_SMOOTH
+    edges = np.arange(lo - pad, hi + pad + step, step)
+    idx = np.floor((values - edges[0]) / step)
+    inside = (idx >= 0) & (idx < edges.size - 1)
+    hist = np.bincount(idx[inside].astype(np.int64), minlength=edges.size - 1).astype(float)
+    half = int(math.ceil(pad / step))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / VALLEY_SMOOTH) ** 2)
+    smooth = np.convolve(hist, kernel / kernel.sum(), mode="same")
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    window = np.flatnonzero((centres >= lo) & (centres <= hi))
+    if window.size == 0:
+        return None
+    return float(centres[window[::-1][np.argmin(smooth[window][::-1])]])
+
+
+def test_density_valley_is_the_brightest_least_smoothed_bin_to_the_bit(rng):
+    for _ in range(20):
+        x = np.r_[rng.normal(-3.0, rng.uniform(0.1, 0.5), rng.integers(50, 2000)),
+                  rng.normal(-1.5, rng.uniform(0.1, 0.5), rng.integers(50, 2000))]
+        lo, hi = rng.uniform(-3.5, -2.5), rng.uniform(-2.0, -1.0)
+        assert _density_valley(x, lo, hi) == _valley_numpy(x, lo, hi, 0.02)
+    # no values over a stretch of the window: the smoothed density is 0 on many bins (ties),
+    # and the valley is the brightest of them, more than 3 smoothing widths below the rest
+    x = np.r_[rng.normal(-3.0, 0.05, 500), rng.normal(-1.0, 0.05, 500)]
+    valley = _density_valley(x, -2.5, -1.2)
+    assert valley == _valley_numpy(x, -2.5, -1.2, 0.02)
+    assert -1.0 - 0.25 - 3 * VALLEY_SMOOTH - 0.02 < valley < -1.0 - 3 * VALLEY_SMOOTH
