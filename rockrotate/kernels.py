@@ -569,6 +569,51 @@ def _classify_block(img, packed, frame, poly, lut, offsets, row_cell, col_cell, 
 
 
 @njit(**JIT)
+def sample_features(img, rows, cols, frame, top, swap, table, feat, rc):
+    """The colour sample's features on a tube-frame lattice, in one pass.
+
+    Tube point ``(rows[a], cols[b])`` [px, fractional] samples image pixel
+    ``floor((origin + cols[b] along) + rows[a] across)`` (``TubeGeometry.tube_to_image``'s
+    arithmetic); points outside the image or with a channel at ``top`` (clipped) are left
+    out. For each kept point, in row-major lattice order: ``feat`` gets
+    ``segment.features`` of its pixel (``table``: ``segment.log_table``; channels read in
+    reverse when ``swap``, a BGR image) and ``rc`` its (row, col). Returns the points kept.
+    ``frame`` holds ``origin_x, origin_y, along_x, along_y, across_x, across_y``.
+    """
+    ox, oy, ax, ay, cx, cy = frame[0], frame[1], frame[2], frame[3], frame[4], frame[5]
+    h = img.shape[0]
+    w = img.shape[1]
+    inv2 = 1 / math.sqrt(2)
+    inv6 = 1 / math.sqrt(6)
+    n = 0
+    for a in range(rows.shape[0]):
+        r = rows[a]
+        for b in range(cols.shape[0]):
+            c = cols[b]
+            x = math.floor((ox + c * ax) + r * cx)
+            y = math.floor((oy + c * ay) + r * cy)
+            if not (x >= 0 and x < w and y >= 0 and y < h):
+                continue
+            v0 = img[int(y), int(x), 0]
+            v1 = img[int(y), int(x), 1]
+            v2 = img[int(y), int(x), 2]
+            if v0 >= top or v1 >= top or v2 >= top:
+                continue
+            if swap:
+                v0, v2 = v2, v0
+            lr = table[v0]
+            lg = table[v1]
+            lb = table[v2]
+            feat[n, 0] = (lr - lg) * inv2
+            feat[n, 1] = (lr + lg - 2 * lb) * inv6
+            feat[n, 2] = (lr + lg + lb) / 3.0
+            rc[n, 0] = r
+            rc[n, 1] = c
+            n += 1
+    return n
+
+
+@njit(**JIT)
 def lattice_sums(img, packed, frame, n_rows, n_cols, pitch, sums):
     """The packed sums of the counting lattice's pixels, ahead of the colour model.
 

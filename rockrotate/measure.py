@@ -20,7 +20,7 @@ from .errors import RockrotateError
 from .grid import cell_index
 from .mixing import (MIN_BEAD_FRACTION, concentrations, fraction_a, intensity_of_segregation,
                      lacey_index, useful_cells)
-from .segment import ColourModel, _Sample, _design, features, fit_field, fit_samples, log_table
+from .segment import ColourModel, _Sample, _bits, _design, fit_field, fit_samples, log_table
 from .segment import N_U, N_W, U_HI, U_LO, W_HI, W_LO, lookup_table, poly_matrix
 from .threads import POOL, shared_map
 from .tube import TubeGeometry, find_tube, tube_from_roi
@@ -191,31 +191,27 @@ def _prepare(image, *, roi, scale) -> _Prepared:
 
 
 def _draw_sample(rgb, tube: TubeGeometry, name: str, order: str = "rgb") -> _Sample:
-    """Tube pixels on a regular tube-frame lattice: features and illumination design."""
+    """Tube pixels on a regular tube-frame lattice, unclipped and inside the image: their
+    features and illumination design (``kernels.sample_features``)."""
+    from .kernels import sample_features
+
     n_rows, n_cols = tube.shape
     step = max(1.0, math.sqrt(n_rows * n_cols / SAMPLE_PIXELS))
     i = np.arange(step / 2, n_rows, step)
     j = np.arange(step / 2, n_cols, step)
-    ii, jj = np.meshgrid(i, j, indexing="ij")
-    rc = np.stack([ii.ravel(), jj.ravel()], axis=1)
-    xy = tube.tube_to_image(rc)
-    col = np.floor(xy[:, 0]).astype(np.int64)
-    row = np.floor(xy[:, 1]).astype(np.int64)
-    inside = (row >= 0) & (row < rgb.shape[0]) & (col >= 0) & (col < rgb.shape[1])
-    if not inside.all():
-        rc, row, col = rc[inside], row[inside], col[inside]
-    pix = rgb[row, col]
-    # no channel clipped (a contiguous (N, 3) array: one reduction)
-    ok = pix.max(axis=1) < np.iinfo(rgb.dtype).max
-    if not ok.all():
-        pix, rc = pix[ok], rc[ok]
-    if pix.shape[0] < 50:
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1]], dtype=np.float64)
+    feat = np.empty((i.size * j.size, 3))
+    rc = np.empty((i.size * j.size, 2))
+    bits = _bits(rgb.dtype)
+    n = sample_features(rgb, i, j, frame, (1 << bits) - 1, order == "bgr", log_table(bits),
+                        feat, rc)
+    if n < 50:
         raise RockrotateError(f"{name}: the tube region holds too few usable pixels "
-                              f"({pix.shape[0]}) to fit a colour model")
-    if order == "bgr":
-        pix = pix[:, ::-1]
+                              f"({n}) to fit a colour model")
+    feat, rc = feat[:n], rc[:n]
     design = _design(np.stack([rc[:, 1] / n_cols - 0.5, rc[:, 0] / n_rows - 0.5], axis=1))
-    return _Sample(feat=features(pix), design=design, coef=np.zeros(design.shape[1]))
+    return _Sample(feat=feat, design=design, coef=np.zeros(design.shape[1]))
 
 
 # --------------------------------------------------------------------------- classification

@@ -321,3 +321,37 @@ def test_fill_shifts_is_the_biased_truncation_to_the_bit():
             f = c[0] + x * (c[1] + x * (c[2] + x * c[3]))
             want = [int(v + ROUND_BIAS) - ROUND_BIAS for v in f]
             assert shift[j].tolist() == want
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("swap", [False, True])
+def test_sample_features_are_the_numpy_lattice_gather_to_the_bit(dtype, swap):
+    """The colour sample's one-pass kernel equals its NumPy statement: lattice points mapped
+    by ``TubeGeometry.tube_to_image``, floored, those outside the image or with a clipped
+    channel dropped, ``segment.features`` of the rest (channels reversed for BGR)."""
+    from rockrotate.kernels import sample_features
+    from rockrotate.segment import features, log_table
+
+    rng = np.random.default_rng(11)
+    top = np.iinfo(dtype).max
+    img = rng.integers(0, top, size=(90, 130, 3), endpoint=True).astype(dtype)
+    img[rng.random(img.shape[:2]) < 0.1, rng.integers(0, 3)] = top   # clipped channels
+    # a tilted tube reaching past the image's left and top edges
+    tube = TubeGeometry(origin_xy=(-6.3, 12.7), angle_deg=17.0, length_px=140, height_px=50)
+    rows = np.arange(0.9, 50, 1.8)
+    cols = np.arange(0.9, 140, 1.8)
+    rc = np.stack(np.meshgrid(rows, cols, indexing="ij"), axis=-1).reshape(-1, 2)
+    xy = tube.tube_to_image(rc)
+    col, row = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
+    inside = (row >= 0) & (row < img.shape[0]) & (col >= 0) & (col < img.shape[1])
+    pix = img[row[inside], col[inside]]
+    ok = pix.max(axis=1) < top
+    want_rc, pix = rc[inside][ok], pix[ok]
+    want = features(pix[:, ::-1] if swap else pix)
+    o, a, c = tube.origin_xy, tube.along_xy, tube.across_xy
+    frame = np.array([o[0], o[1], a[0], a[1], c[0], c[1]])
+    feat, got_rc = np.empty((rc.shape[0], 3)), np.empty((rc.shape[0], 2))
+    n = sample_features(img, rows, cols, frame, int(top), swap,
+                        log_table(8 if dtype == np.uint8 else 16), feat, got_rc)
+    assert 0 < n < inside.sum() < rc.shape[0]   # both rules dropped points
+    assert np.array_equal(feat[:n], want) and np.array_equal(got_rc[:n], want_rc)
