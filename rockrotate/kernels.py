@@ -908,6 +908,81 @@ def segment_std(vals, n_seg, out, grey):
 
 
 @njit(**JIT)
+def profile_crossings(profiles, t, search_px, window, drop_fraction, tail_fraction, found,
+                      edge):
+    """:func:`profile_crossing` of each column of ``profiles`` (n_t, n_seg): ``found[j]``
+    (bool) and ``edge[j]`` [px] (0 when not found)."""
+    for j in range(profiles.shape[1]):
+        found[j], edge[j] = profile_crossing(profiles[:, j], t, search_px, window,
+                                             drop_fraction, tail_fraction)
+
+
+@njit(**JIT)
+def wall_edges(t, std, mean, dark, found, edge, floor, gap_match, wall_step, band_texture,
+               wall_found, wall):
+    """The tube finder's wall rule (``tube._wall_edges``) for every segment ``j`` with
+    ``found[j]``: ``wall_found[j]`` and the wall's offset ``wall[j]`` [px].
+
+    Parameters
+    ----------
+    t : (n_t,) float64
+        Line offsets [px], increasing.
+    std, mean, dark : (n_t, n_seg) float64
+        Per line and segment: texture, mean grey and dark level (``dark`` needed on the
+        lines 1-8 px inside each edge only) [grey levels].
+    found, edge, floor : (n_seg,)
+        The texture's end per segment (where found) [px] and the surroundings' texture
+        [grey levels].
+    gap_match, wall_step, band_texture : float
+        ``tube._GAP_MATCH``, ``_WALL_STEP``, ``_BAND_TEXTURE``.
+    wall_found, wall : (n_seg,) bool, float64
+        Output.
+    """
+    n = t.size
+    for j in range(std.shape[1]):
+        wall_found[j] = False
+        wall[j] = 0.0
+        if not found[j]:
+            continue
+        e = edge[j]
+        # the lines 1-8 px inside the edge: their most texture and darkest level; the
+        # first line beyond e + 0.5
+        n_inside = 0
+        top = 0.0
+        gaps = 0.0
+        for k in range(n):
+            if t[k] < e - 1.0 and t[k] >= e - 8.0:
+                if n_inside == 0 or std[k, j] > top:
+                    top = std[k, j]
+                if n_inside == 0 or dark[k, j] < gaps:
+                    gaps = dark[k, j]
+                n_inside += 1
+        first = n
+        for k in range(n):
+            if t[k] > e + 0.5:
+                first = k
+                break
+        if n_inside == 0 or n - first < 2 or first == 0:
+            continue
+        faint = max(floor[j] + max(3.0, 0.5 * floor[j]), band_texture * top)
+        for k in range(first, n):
+            if t[k - 1] > e + 0.5 and abs(mean[k - 1, j] - gaps) <= gap_match and \
+                    abs(mean[k, j] - mean[k - 1, j]) >= wall_step / 2 and \
+                    abs(mean[min(k + 1, n - 1), j] - mean[k - 1, j]) >= wall_step:
+                band = mean[k - 1, j]
+                outer = mean[min(k + 2, n - 1), j]
+                mid = 0.5 * (band + outer)
+                lo = mean[k - 1, j] - mid
+                hi = mean[k, j] - mid
+                f = lo / (lo - hi) if lo != hi else 0.5
+                wall_found[j] = True
+                wall[j] = t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1])
+                break
+            if t[k] > e + 1.5 and (abs(mean[k, j] - gaps) > gap_match or std[k, j] > faint):
+                break
+
+
+@njit(**JIT)
 def _chroma_score(means, precisions_u, log_norms_u, k, x0, x1):
     """Log density of component ``k``'s chromaticity marginal at (u1, u2) = (x0, x1)."""
     d0 = x0 - means[k, 0]

@@ -17,7 +17,7 @@ resolution: along lines parallel to the side the variance of the pixel values is
 crosses halfway between the two levels (a long, faint tail beyond a sudden drop of the texture
 is a noisy or JPEG-ringing wall, not beads). Where a bed stops short of the wall (an empty top,
 an end), an untextured band at the level of the bed's gaps followed by a sharp brightness step
-is the wall's edge (:func:`_wall_edge`). Fitting a line to the crossing in several segments per
+is the wall's edge (:func:`_wall_edges`). Fitting a line to the crossing in several segments per
 side also refines the angle. Both steps use only contrast (texture, and brightness at a wall's
 edge), not any colour.
 """
@@ -30,7 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import profile_crossing, segment_levels, segment_std, strided_grey
+from .kernels import (profile_crossing, profile_crossings, segment_levels, segment_std,
+                      strided_grey, wall_edges)
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -334,17 +335,17 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg, i
     lines = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg,
                       levels=True)
     var_first = lines.std
-    edges = [_crossing(var_first[:, j], t[first], search_px) for j in range(n_seg)]
-    edges = [e for e in edges if e is not None]
+    found, edges = _crossings(var_first, t[first], search_px)
+    edges = edges[found]
     centres = s.reshape(n_seg, per_seg).mean(axis=1)
-    if not edges:
+    if not edges.size:
         return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
             lines
     var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
     # the first pass's own lines hold their values already (interpolated at the nodes)
     sampled = np.zeros(t.size, dtype=bool)
     sampled[first] = True
-    near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN)
+    near = np.flatnonzero((t >= edges.min() - _FINE_MARGIN) & (t <= edges.max() + _FINE_MARGIN)
                           & ~sampled)
     var[near] = _line_std(rgb, start_xy, direction, normal, s, t[near], n_seg, per_seg)
     return var, t, centres, lines
@@ -415,6 +416,16 @@ def _crossing(profile, t, search_px):
     return float(edge) if found else None
 
 
+def _crossings(profiles, t, search_px):
+    """:func:`_crossing` of each column of ``profiles`` (n_t, n_seg), in one call: found
+    (n_seg,) bool and the edges (n_seg,) [px] (0 where not found)."""
+    found = np.empty(profiles.shape[1], dtype=bool)
+    edges = np.empty(profiles.shape[1])
+    profile_crossings(profiles, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP, _TAIL_FRACTION,
+                      found, edges)
+    return found, edges
+
+
 def _crossing_py(profile, t, search_px):
     """:func:`_crossing` in NumPy (the reference of its compiled version)."""
     floor = float(np.median(profile[t >= search_px / 2]))
@@ -451,48 +462,28 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
-def _inside_band(t, edge: float) -> NDArray[np.bool_]:
-    """The lines ``t`` [px] 1-8 px inside ``edge`` [px], whose dark levels the wall-edge rule
-    reads (:func:`_wall_edge`)."""
-    return (t < edge - 1.0) & (t >= edge - 8.0)
-
-
-def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
-    """Offset of the tube wall beyond a bed that stops short of it, or None.
+def _wall_edges(lines: _Lines, dark: NDArray, found, edges, floors):
+    """Offset of the tube wall beyond a bed that stops short of it, per segment: found
+    (n_seg,) bool and the offsets (n_seg,) [px] (``kernels.wall_edges``).
 
     Where the bed does not fill the tube (its empty top, or an end), the texture ends at the
     bed's surface and the tube goes on as a band that shows what the gaps between the beads
     show: the backdrop through the tube, or beads further back, shadowed, faintly textured.
-    Segment ``j``'s wall is there when the lines from ``edge`` + 1.5 px outwards (the edge's
+    Segment ``j``'s wall is there when the lines from its edge + 1.5 px outwards (the edge's
     blurred tail before that may look like anything) stay within ``_GAP_MATCH`` of the gaps'
-    level (the darkest of the dark levels of the bed's lines 1-8 px inside ``edge``) and at
+    level (the darkest of the dark levels of the bed's lines 1-8 px inside the edge) and at
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
-    :func:`_crossing` finds the surroundings), until the mean steps by at least ``_WALL_STEP``
-    from a line at the gaps' level 0.5 px or more beyond ``edge``: the wall's edge is where
-    the mean crosses halfway. ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed
-    on those 1-8 px inside ``edge`` only.
+    :func:`_crossing` finds the surroundings, ``floors``), until the mean steps by at least
+    ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more beyond the edge: the wall's
+    edge is where the mean crosses halfway. ``found``, ``edges``: each segment's texture end
+    [px]; ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed on those 1-8 px
+    inside the edges only.
     """
-    t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
-    inside = _inside_band(t, edge)
-    beyond = np.flatnonzero(t > edge + 0.5)
-    if not inside.any() or beyond.size < 2 or beyond[0] == 0:
-        return None
-    faint = max(floor + max(3.0, 0.5 * floor), _BAND_TEXTURE * float(std[inside].max()))
-    gaps = float(dark[inside, j].min())
-    for k in beyond:
-        if t[k - 1] > edge + 0.5 and abs(mean[k - 1] - gaps) <= _GAP_MATCH and \
-                abs(mean[k] - mean[k - 1]) >= _WALL_STEP / 2 and \
-                abs(mean[min(k + 1, t.size - 1)] - mean[k - 1]) >= _WALL_STEP:
-            # the step (sharp: half of it within one line): halfway between the band's last
-            # line and the wall 2 lines on
-            band, outer = float(mean[k - 1]), float(mean[min(k + 2, t.size - 1)])
-            mid = 0.5 * (band + outer)
-            lo, hi = mean[k - 1] - mid, mean[k] - mid
-            f = lo / (lo - hi) if lo != hi else 0.5
-            return float(t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1]))
-        if t[k] > edge + 1.5 and (abs(mean[k] - gaps) > _GAP_MATCH or std[k] > faint):
-            return None   # past the edge's blurred tail: not the gaps' look
-    return None
+    wall_found = np.empty(edges.size, dtype=bool)
+    walls = np.empty(edges.size)
+    wall_edges(lines.t, lines.std, lines.mean, dark, found, edges, floors, _GAP_MATCH,
+               _WALL_STEP, _BAND_TEXTURE, wall_found, walls)
+    return wall_found, walls
 
 
 def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px) -> list:
@@ -501,19 +492,18 @@ def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px
     ``inner_px`` inside the side to ``search_px`` outside."""
     var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length, search_px,
                                             n_seg, inner_px)
-    hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
+    found, edges = _crossings(var, t, search_px)
     # a bed short of the wall or the end cap: the wall's edge beyond it; the gaps' levels
-    # of the lines inside the edges only
+    # of the lines 1-8 px inside the edges only
     floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
-    rows = np.zeros(lines.t.size, dtype=bool)
-    for _, e in hits:
-        if e is not None:
-            rows |= _inside_band(lines.t, e)
+    ends = edges[found]
+    rows = ((lines.t[:, None] < ends - 1.0) & (lines.t[:, None] >= ends - 8.0)).any(axis=1)
     dark = np.full(lines.std.shape, np.nan)
     if rows.any():
         dark[rows] = lines.dark(np.flatnonzero(rows))
-    return [(c, e if (w := _wall_edge(lines, dark, j, e, floors[j])) is None else w)
-            for j, (c, e) in enumerate(hits) if e is not None]
+    wall_found, walls = _wall_edges(lines, dark, found, edges, floors)
+    offsets = np.where(wall_found, walls, edges)
+    return [(float(centres[j]), float(offsets[j])) for j in np.flatnonzero(found)]
 
 
 def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:

@@ -74,11 +74,12 @@ def test_compiled_edge_crossing_is_the_numpy_one():
     # side profiles like the tube finder's: textured inside (t < 0), a blended edge, a
     # smooth wall; plus profiles with no edge (texture everywhere, or none): same edge to
     # the bit, or None in both
-    from rockrotate.tube import _crossing, _crossing_py
+    from rockrotate.tube import _crossing, _crossing_py, _crossings
 
     rng = np.random.default_rng(11)
     t = np.arange(-28.0, 28.0 + 0.125, 0.25)
     checked = 0
+    profiles = []
     for n in range(200):
         edge = rng.uniform(-6.0, 6.0)
         width = rng.uniform(0.3, 3.0)
@@ -94,7 +95,14 @@ def test_compiled_edge_crossing_is_the_numpy_one():
             want, got = _crossing_py(p, sub, 28.0), _crossing(p, sub, 28.0)
             assert got == want
             checked += want is not None
+        profiles.append(profile)
     assert checked > 300
+    # all of a side's segments in one call (columns): the same edges
+    columns = np.stack(profiles, axis=1)
+    found, edges = _crossings(columns, t, 28.0)
+    for j, profile in enumerate(profiles):
+        want = _crossing(profile, t, 28.0)
+        assert (want is not None) == found[j] and (want is None or edges[j] == want)
 
 
 def test_segment_levels_mean_and_dark_level():
