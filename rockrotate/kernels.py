@@ -908,6 +908,30 @@ def segment_std(vals, n_seg, out, grey):
 
 
 @njit(**JIT)
+def texture_std(mean, mean2, std):
+    """Local standard deviation from local means of the grey and its square:
+    ``std = sqrt(max(mean2 - mean * mean, 0))`` in float32 as NumPy's ufuncs compute it.
+    All (H, W) float32; returns 0."""
+    zero = np.float32(0.0)
+    for i in range(std.shape[0]):
+        for j in range(std.shape[1]):
+            m = mean[i, j]
+            std[i, j] = np.sqrt(max(np.float32(mean2[i, j] - np.float32(m * m)), zero))
+    return 0
+
+
+@njit(**JIT)
+def texture_levels(std, scale, levels):
+    """``levels = clip(std * scale, 0, 255).astype(uint8)`` with ``scale`` rounded to float32
+    first, as NumPy has a float32 array times a Python float. ``std`` (H, W) float32,
+    ``levels`` (H, W) uint8; returns 0."""
+    s = np.float32(scale)
+    for i in range(std.shape[0]):
+        for j in range(std.shape[1]):
+            levels[i, j] = min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0))
+    return 0
+
+@njit(**JIT)
 def profile_crossings(profiles, t, search_px, window, drop_fraction, tail_fraction, found,
                       edge):
     """:func:`profile_crossing` of each column of ``profiles`` (n_t, n_seg): ``found[j]``
@@ -980,6 +1004,82 @@ def wall_edges(t, std, mean, dark, found, edge, floor, gap_match, wall_step, ban
                 break
             if t[k] > e + 1.5 and (abs(mean[k, j] - gaps) > gap_match or std[k, j] > faint):
                 break
+
+
+_RANK_BINS = 1024   # histogram bins of a pass of :func:`rank_pair`
+_RANK_SORT = 256    # a bin with at most this many values is sorted
+
+
+@njit(**JIT)
+def rank_pair(values, mask, pick, k, out):
+    """The ``k``-th and ``k + 1``-th smallest (0-based; the ``k``-th again past the last) of
+    the selected ``values``, exactly (``np.partition``'s values): ``out[0]``, ``out[1]``.
+
+    Parameters
+    ----------
+    values : (H, W) float32 (any strides), no NaN
+    mask : (H, W) bool, or any shape when ``pick`` < 0
+        Selects the values where ``mask == pick``; all of them when ``pick`` < 0.
+    pick : int
+    k : int
+        In [0, count of the selected values).
+    out : (2,) float64
+        Output.
+
+    The selected values are copied once; a histogram of ``_RANK_BINS`` order-preserving
+    bins over their range finds the rank's bin, whose values are moved to the front, and so
+    on until a bin holds one value or few enough to sort.
+    """
+    held = np.empty(values.size)
+    n = 0
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if pick < 0 or mask[i, j] == pick:
+                held[n] = values[i, j]
+                n += 1
+    hist = np.empty(_RANK_BINS, np.int64)
+    m = n         # held[:m] are the candidates, holding ranks below .. below + m - 1
+    below = 0
+    while True:
+        lo = hi = held[0]
+        for q in range(1, m):
+            lo = min(lo, held[q])
+            hi = max(hi, held[q])
+        if lo == hi or m <= _RANK_SORT:
+            break
+        scale = (_RANK_BINS - 1) / (hi - lo)
+        hist[:] = 0
+        for q in range(m):
+            hist[min(int((held[q] - lo) * scale), _RANK_BINS - 1)] += 1
+        b = 0
+        while below + hist[b] <= k:
+            below += hist[b]
+            b += 1
+        # the bin's values to the front (the bin is order-preserving: all ranks below it
+        # are counted in ``below``)
+        kept = 0
+        for q in range(m):
+            if min(int((held[q] - lo) * scale), _RANK_BINS - 1) == b:
+                held[kept] = held[q]
+                kept += 1
+        m = kept
+    if lo == hi:
+        out[0] = lo
+    else:
+        out[0] = np.sort(held[:m])[k - below]
+    # the next rank: the same value while it repeats, else the smallest value above it
+    v = out[0]
+    n_le = 0
+    above = np.inf
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if pick < 0 or mask[i, j] == pick:
+                w = float(values[i, j])
+                if w <= v:
+                    n_le += 1
+                elif w < above:
+                    above = w
+    out[1] = v if (n_le > k + 1 or k + 1 >= n) else above
 
 
 @njit(**JIT)

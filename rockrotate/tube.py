@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import (profile_crossing, profile_crossings, segment_levels, segment_std,
-                      strided_grey, wall_edges)
+from .kernels import (profile_crossing, profile_crossings, rank_pair, segment_levels,
+                      segment_std, strided_grey, texture_levels, texture_std, wall_edges)
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -174,6 +174,7 @@ _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its gr
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
 _GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
 _BAND_TEXTURE = 0.3       # ... and is at most this textured, relative to the bed's edge [-]
+_NO_MASK = np.zeros((1, 1), dtype=bool)   # kernels.rank_pair's mask when it takes all values
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -224,13 +225,15 @@ def _coarse_rectangle(rgb, step, name):
     k = _TEXTURE_WINDOW
     mean = cv2.boxFilter(small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     mean2 = cv2.boxFilter(small * small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
-    std = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
+    std = np.empty_like(mean)
+    texture_std(mean, mean2, std)
     # level statistics on every other coarse pixel (the texture varies over a bead, not a px)
     thin = std[::2, ::2]
-    top = float(np.percentile(thin, 99.5))
+    top = _quantile(thin, 99.5 / 100, thin.size)    # np.percentile(thin, 99.5)
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
-    scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
+    scaled = np.empty(std.shape, np.uint8)
+    texture_levels(std, 255.0 / top, scaled)
     level, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     contour = _largest_blob(mask, k)
     # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
@@ -251,13 +254,14 @@ def _coarse_rectangle(rgb, step, name):
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
     region = np.zeros(std.shape, np.uint8)
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
-    region = region.astype(bool)
+    region = region.view(bool)     # drawn with 1: the 0/1 bytes are the bools
     thin_region = region[::2, ::2]
     # the texture that the bed's least share of the region reaches
-    inside = float(np.quantile(thin[thin_region], 1.0 - _MIN_BED_SHARE)) \
-        if np.any(thin_region) else 0.0
-    outside = float(np.median(thin[~thin_region])) if np.any(~thin_region) else 0.0
-    if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
+    n_in = np.count_nonzero(thin_region)
+    inside = _quantile(thin, 1.0 - _MIN_BED_SHARE, n_in, thin_region, True) if n_in else 0.0
+    n_out = thin_region.size - n_in
+    outside = _median(thin, n_out, thin_region, False) if n_out else 0.0
+    if np.count_nonzero(region) < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
         raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "
                               f"{outside:.1f} outside, grey levels)")
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.astype(np.float32))
@@ -276,6 +280,32 @@ def _coarse_rectangle(rgb, step, name):
         ex = -ex
     angle_deg = math.degrees(math.atan2(-ex[1], ex[0]))
     return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
+
+
+def _quantile(values, q, n, mask=None, pick=-1) -> float:
+    """``np.quantile(values[mask == pick], q)`` (all ``values`` without a mask) of the ``n``
+    selected float32 values, to the bit: its linear interpolation between the two
+    neighbouring ranks, in float32 as NumPy has it, of the ranks found by
+    ``kernels.rank_pair``."""
+    virtual = (n - 1) * q
+    k = n - 1 if virtual >= n - 1 else int(math.floor(virtual))
+    pair = np.empty(2)
+    rank_pair(values, _NO_MASK if mask is None else mask, pick, k, pair)
+    a, b = np.float32(pair[0]), np.float32(pair[1])
+    if virtual >= n - 1:
+        return float(a)
+    gamma = virtual - k
+    diff = b - a
+    return float(b - diff * np.float32(1 - gamma) if gamma >= 0.5 else a + diff * np.float32(gamma))
+
+
+def _median(values, n, mask, pick) -> float:
+    """``np.median(values[mask == pick])`` of the ``n`` selected float32 values, to the bit
+    (the mean of the two middle ranks in float32 for an even count)."""
+    pair = np.empty(2)
+    rank_pair(values, mask, pick, (n - 1) // 2, pair)
+    a, b = np.float32(pair[0]), np.float32(pair[1])
+    return float(a if n % 2 else (a + b) / np.float32(2))
 
 
 def _largest_blob(mask, k):

@@ -161,3 +161,48 @@ def test_strided_grey_is_the_numpy_grey_of_the_strided_view(dtype, step):
     got = _strided_grey(rgb, step)
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, want)
+
+
+def test_coarse_quantiles_are_numpys_to_the_bit():
+    # the coarse pass's texture levels (percentile of all, quantile inside the region,
+    # median outside) from kernels.rank_pair: NumPy's values, ties and zeros included, on
+    # strided views as the coarse pass has them
+    from rockrotate.tube import _median, _quantile
+
+    rng = np.random.default_rng(8)
+    for n in range(300):
+        h, w = rng.integers(1, 70, 2)
+        values = [rng.random((h, w)) * 100, rng.integers(0, 5, (h, w)),
+                  np.where(rng.random((h, w)) < 0.7, 0, rng.random((h, w)) * 50),
+                  rng.standard_exponential((h, w)) * 10][n % 4].astype(np.float32)
+        full = np.zeros((2 * h, 2 * w), np.float32)
+        full[::2, ::2] = values
+        thin = full[::2, ::2]
+        mask = rng.random((h, w)) < rng.uniform(0.05, 0.95)
+        n_in = int(mask.sum())
+        assert _quantile(thin, 99.5 / 100, thin.size) == float(np.percentile(thin, 99.5))
+        assert _quantile(thin, 0.0, thin.size) == float(np.min(thin))
+        if n_in:
+            assert _quantile(thin, 0.75, n_in, mask, True) == float(np.quantile(thin[mask], 0.75))
+        if n_in < mask.size:
+            assert _median(thin, mask.size - n_in, mask, False) == float(np.median(thin[~mask]))
+
+
+def test_texture_kernels_are_the_numpy_expressions():
+    import cv2
+
+    from rockrotate.kernels import texture_levels, texture_std
+
+    rng = np.random.default_rng(9)
+    small = (rng.random((90, 130)) * 255).astype(np.float32)
+    small[:, :60] = 17.0    # untextured: mean2 - mean**2 rounds to 0 or just below
+    mean = cv2.boxFilter(small, -1, (5, 5), borderType=cv2.BORDER_REFLECT)
+    mean2 = cv2.boxFilter(small * small, -1, (5, 5), borderType=cv2.BORDER_REFLECT)
+    want = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
+    std = np.empty_like(mean)
+    texture_std(mean, mean2, std)
+    np.testing.assert_array_equal(std.view(np.uint32), want.view(np.uint32))
+    for scale in (255.0 / float(want.max()), 3.3):
+        levels = np.empty(std.shape, np.uint8)
+        texture_levels(std, scale, levels)
+        np.testing.assert_array_equal(levels, np.clip(want * scale, 0, 255).astype(np.uint8))
