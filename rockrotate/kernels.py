@@ -908,6 +908,41 @@ def segment_std(vals, n_seg, out, grey):
 
 
 @njit(**JIT)
+def line_maps(off_x, off_y, pos_x, pos_y, map_x, map_y):
+    """``cv2.remap``'s maps of lines: ``map[a, k] = off[a] + pos[k]`` (float32 sums, as
+    ``np.add.outer``), x and y in one pass. ``off_*`` (n_t,), ``pos_*`` (n_pos,), ``map_*``
+    (n_t, n_pos), all float32; returns 0."""
+    for a in range(map_x.shape[0]):
+        for k in range(map_x.shape[1]):
+            map_x[a, k] = off_x[a] + pos_x[k]
+            map_y[a, k] = off_y[a] + pos_y[k]
+    return 0
+
+@njit(**JIT)
+def interp_columns(x, xp, fp, out):
+    """``out[:, j] = np.interp(x, xp, fp[:, j])`` for every column, NumPy's arithmetic to the
+    bit (its slopes, a node's own value at the node, the last value at and past the last
+    node). ``x`` (n,) and ``xp`` (m,) increasing float64 with ``xp[0] <= x``; ``fp`` (m, c),
+    ``out`` (n, c) float64; returns 0."""
+    m = xp.size
+    for j in range(fp.shape[1]):
+        q = 0
+        for i in range(x.size):
+            v = x[i]
+            while q + 1 < m and xp[q + 1] <= v:
+                q += 1
+            if q == m - 1 or xp[q] == v:
+                out[i, j] = fp[q, j]
+            else:
+                slope = (fp[q + 1, j] - fp[q, j]) / (xp[q + 1] - xp[q])
+                out[i, j] = slope * (v - xp[q]) + fp[q, j]
+                if np.isnan(out[i, j]):
+                    out[i, j] = slope * (v - xp[q + 1]) + fp[q + 1, j]
+                    if np.isnan(out[i, j]) and fp[q, j] == fp[q + 1, j]:
+                        out[i, j] = fp[q, j]
+    return 0
+
+@njit(**JIT)
 def texture_std(mean, mean2, std):
     """Local standard deviation from local means of the grey and its square:
     ``std = sqrt(max(mean2 - mean * mean, 0))`` in float32 as NumPy's ufuncs compute it.
@@ -942,7 +977,7 @@ def profile_crossings(profiles, t, search_px, window, drop_fraction, tail_fracti
 
 
 @njit(**JIT)
-def wall_edges(t, std, mean, dark, found, edge, floor, gap_match, wall_step, band_texture,
+def wall_edges(t, std, mean, dark, found, edge, far, gap_match, wall_step, band_texture,
                wall_found, wall):
     """The tube finder's wall rule (``tube._wall_edges``) for every segment ``j`` with
     ``found[j]``: ``wall_found[j]`` and the wall's offset ``wall[j]`` [px].
@@ -954,15 +989,17 @@ def wall_edges(t, std, mean, dark, found, edge, floor, gap_match, wall_step, ban
     std, mean, dark : (n_t, n_seg) float64
         Per line and segment: texture, mean grey and dark level (``dark`` needed on the
         lines 1-8 px inside each edge only) [grey levels].
-    found, edge, floor : (n_seg,)
-        The texture's end per segment (where found) [px] and the surroundings' texture
-        [grey levels].
+    found, edge : (n_seg,) bool, float64
+        The texture's end per segment (where found) [px].
+    far : float
+        The surroundings' texture is the median of the lines' at offsets ``t >= far`` [px].
     gap_match, wall_step, band_texture : float
         ``tube._GAP_MATCH``, ``_WALL_STEP``, ``_BAND_TEXTURE``.
     wall_found, wall : (n_seg,) bool, float64
         Output.
     """
     n = t.size
+    column = np.empty(n)
     for j in range(std.shape[1]):
         wall_found[j] = False
         wall[j] = 0.0
@@ -988,7 +1025,13 @@ def wall_edges(t, std, mean, dark, found, edge, floor, gap_match, wall_step, ban
                 break
         if n_inside == 0 or n - first < 2 or first == 0:
             continue
-        faint = max(floor[j] + max(3.0, 0.5 * floor[j]), band_texture * top)
+        m = 0
+        for k in range(n):
+            if t[k] >= far:
+                column[m] = std[k, j]
+                m += 1
+        floor = np.median(column[:m])
+        faint = max(floor + max(3.0, 0.5 * floor), band_texture * top)
         for k in range(first, n):
             if t[k - 1] > e + 0.5 and abs(mean[k - 1, j] - gaps) <= gap_match and \
                     abs(mean[k, j] - mean[k - 1, j]) >= wall_step / 2 and \

@@ -30,8 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import (profile_crossing, profile_crossings, rank_pair, segment_levels,
-                      segment_std, strided_grey, texture_levels, texture_std, wall_edges)
+from .kernels import (interp_columns, line_maps, profile_crossing, profile_crossings,
+                      rank_pair, segment_levels, segment_std, strided_grey, texture_levels,
+                      texture_std, wall_edges)
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -371,7 +372,8 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg, i
     if not edges.size:
         return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
             lines
-    var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
+    var = np.empty((t.size, n_seg))
+    interp_columns(t, t[first], var_first, var)
     # the first pass's own lines hold their values already (interpolated at the nodes)
     sampled = np.zeros(t.size, dtype=bool)
     sampled[first] = True
@@ -411,10 +413,11 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     import cv2
 
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
-    map_x = np.add.outer((t * normal[0]).astype(np.float32),
-                         (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32))
-    map_y = np.add.outer((t * normal[1]).astype(np.float32),
-                         (start_xy[1] - 0.5 + s * direction[1]).astype(np.float32))
+    map_x = np.empty((t.size, s.size), np.float32)
+    map_y = np.empty((t.size, s.size), np.float32)
+    line_maps((t * normal[0]).astype(np.float32), (t * normal[1]).astype(np.float32),
+              (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32),
+              (start_xy[1] - 0.5 + s * direction[1]).astype(np.float32), map_x, map_y)
     src = rgb if rgb.dtype in (np.uint8, np.uint16, np.float32) else rgb.astype(np.float32)
     vals = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                      borderValue=0)
@@ -492,7 +495,7 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
-def _wall_edges(lines: _Lines, dark: NDArray, found, edges, floors):
+def _wall_edges(lines: _Lines, dark: NDArray, found, edges, search_px):
     """Offset of the tube wall beyond a bed that stops short of it, per segment: found
     (n_seg,) bool and the offsets (n_seg,) [px] (``kernels.wall_edges``).
 
@@ -503,15 +506,15 @@ def _wall_edges(lines: _Lines, dark: NDArray, found, edges, floors):
     blurred tail before that may look like anything) stay within ``_GAP_MATCH`` of the gaps'
     level (the darkest of the dark levels of the bed's lines 1-8 px inside the edge) and at
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
-    :func:`_crossing` finds the surroundings, ``floors``), until the mean steps by at least
-    ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more beyond the edge: the wall's
-    edge is where the mean crosses halfway. ``found``, ``edges``: each segment's texture end
+    :func:`_crossing` finds the surroundings: the lines beyond ``search_px`` / 2), until the
+    mean steps by at least ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more
+    beyond the edge: the wall's edge is where the mean crosses halfway. ``found``, ``edges``: each segment's texture end
     [px]; ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed on those 1-8 px
     inside the edges only.
     """
     wall_found = np.empty(edges.size, dtype=bool)
     walls = np.empty(edges.size)
-    wall_edges(lines.t, lines.std, lines.mean, dark, found, edges, floors, _GAP_MATCH,
+    wall_edges(lines.t, lines.std, lines.mean, dark, found, edges, search_px / 2, _GAP_MATCH,
                _WALL_STEP, _BAND_TEXTURE, wall_found, walls)
     return wall_found, walls
 
@@ -525,13 +528,12 @@ def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px
     found, edges = _crossings(var, t, search_px)
     # a bed short of the wall or the end cap: the wall's edge beyond it; the gaps' levels
     # of the lines 1-8 px inside the edges only
-    floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
     ends = edges[found]
     rows = ((lines.t[:, None] < ends - 1.0) & (lines.t[:, None] >= ends - 8.0)).any(axis=1)
     dark = np.full(lines.std.shape, np.nan)
     if rows.any():
         dark[rows] = lines.dark(np.flatnonzero(rows))
-    wall_found, walls = _wall_edges(lines, dark, found, edges, floors)
+    wall_found, walls = _wall_edges(lines, dark, found, edges, search_px)
     offsets = np.where(wall_found, walls, edges)
     return [(float(centres[j]), float(offsets[j])) for j in np.flatnonzero(found)]
 
@@ -566,7 +568,7 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         cs, es = np.array([h[0] for h in hits]), np.array([h[1] for h in hits])
         # segments agree to a pixel or two; when they split (texture leaking onto a wall from
         # compression or demosaicing artefacts), keep the largest group, the innermost on a tie
-        support = np.array([np.sum(np.abs(es - e) <= 2.0) for e in es])
+        support = (np.abs(es[:, None] - es) <= 2.0).sum(axis=1)
         best = np.flatnonzero(support == support.max())
         centre_e = es[best[np.argmin(es[best])]]
         keep = np.abs(es - centre_e) <= 2.0

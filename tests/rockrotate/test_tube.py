@@ -206,3 +206,25 @@ def test_texture_kernels_are_the_numpy_expressions():
         levels = np.empty(std.shape, np.uint8)
         texture_levels(std, scale, levels)
         np.testing.assert_array_equal(levels, np.clip(want * scale, 0, 255).astype(np.uint8))
+
+
+def test_line_maps_and_column_interpolation_are_numpys():
+    # the side profiles' remap maps (np.add.outer of float32 offsets) and the first pass's
+    # interpolation onto every line (np.interp per segment): the same values to the bit
+    from rockrotate.kernels import interp_columns, line_maps
+
+    rng = np.random.default_rng(10)
+    off = rng.normal(0, 50, (2, 37)).astype(np.float32)
+    pos = rng.uniform(-5, 4000, (2, 61)).astype(np.float32)
+    maps = np.empty((2, 37, 61), np.float32)
+    line_maps(off[0], off[1], pos[0], pos[1], maps[0], maps[1])
+    np.testing.assert_array_equal(maps[0], np.add.outer(off[0], pos[0]))
+    np.testing.assert_array_equal(maps[1], np.add.outer(off[1], pos[1]))
+    t = np.arange(-80.0, 40.25 + 0.125, 0.25)     # the last line off the every-4th grid
+    nodes = np.r_[np.arange(0, t.size, 4), t.size - 1]
+    values = rng.standard_exponential((nodes.size, 8)) * 20
+    values[1::2, 3] = values[0:-1:2, 3]   # flat runs
+    out = np.empty((t.size, 8))
+    interp_columns(t, t[nodes], values, out)
+    for j in range(8):
+        np.testing.assert_array_equal(out[:, j], np.interp(t, t[nodes], values[:, j]))
