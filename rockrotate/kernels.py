@@ -1,9 +1,11 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
 count them per cell in one pass (:func:`classify_tube`), with the dark-bead rules that read
-a pixel's surroundings (:func:`_context_label`, :func:`_flagged_label`); per-segment
-standard deviations of the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
-(:func:`label_areas`); the tube edge in a side profile (:func:`profile_crossing`); the
-colour LUT (:func:`build_lut`).
+a pixel's surroundings (:func:`_context_label`, :func:`_flagged_label`); the tube finder's
+coarse texture (:func:`texture_std`, :func:`texture_levels`, exact ranks :func:`rank_pair`)
+and its side profiles (maps :func:`line_maps`, per-segment standard deviations
+:func:`segment_std`, :func:`interp_columns`, the edges :func:`profile_crossing`,
+:func:`profile_crossings`, :func:`wall_edges`); pixels per label of a component image
+(:func:`label_areas`); the colour LUT (:func:`build_lut`).
 
 Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
 the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
@@ -14,7 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core.extending import overload
 
 from .segment import N_U, N_W
 
@@ -837,6 +840,57 @@ def segment_levels(vals, n_seg, quantile, full_scale, mean, dark):
                     break
 
 
+def _integer_samples(vals):
+    """Whether ``vals`` holds integers (compiled: a constant of the dtype)."""
+    return vals.dtype.kind in "ui"
+
+
+@overload(_integer_samples, jit_options=dict(nogil=True, cache=True))
+def _integer_samples_jit(vals):
+    integer = isinstance(vals.dtype, types.Integer)
+    return lambda vals: integer
+
+
+@njit(**JIT)
+def _integer_sums(row, lo, hi):
+    """Sums and sums of squares of the three channels of integer samples ``row[lo:hi]``
+    (int64, exact) as float64: (r, r^2, g, g^2, b, b^2)."""
+    r1 = r2 = g1 = g2 = b1 = b2 = 0
+    for k in range(lo, hi):
+        v0 = np.int64(row[k, 0])
+        v1 = np.int64(row[k, 1])
+        v2 = np.int64(row[k, 2])
+        r1 += v0
+        r2 += v0 * v0
+        g1 += v1
+        g2 += v1 * v1
+        b1 += v2
+        b2 += v2 * v2
+    return float(r1), float(r2), float(g1), float(g2), float(b1), float(b2)
+
+
+_THIRDS = np.arange(3 * 255 + 1) / 3.0   # a uint8 sample's channel sum / 3
+
+
+@njit(**JIT)
+def _mean_grey(row, lo, hi, exact):
+    """Mean grey of the samples ``row[lo:hi]`` as :func:`segment_levels` adds it (a float32
+    sample's float() stays float32); for integer samples the channel sum is exact, its
+    third a table look-up below 766."""
+    level = 0.0
+    for k in range(lo, hi):
+        if exact:
+            total = np.int64(row[k, 0]) + np.int64(row[k, 1]) + np.int64(row[k, 2])
+            level += _THIRDS[total] if total < _THIRDS.size else float(total) / 3
+        else:
+            v = 0.0
+            v += float(row[k, 0])
+            v += float(row[k, 1])
+            v += float(row[k, 2])
+            level += v / 3
+    return level / (hi - lo)
+
+
 @njit(**JIT)
 def segment_std(vals, n_seg, out, grey):
     """Standard deviation over positions, channels summed in quadrature, per segment; and
@@ -857,32 +911,30 @@ def segment_std(vals, n_seg, out, grey):
     m = n_pos // n_seg
     if n_ch == 3:
         # the three channels in one walk over the positions (six independent sums; each
-        # channel's sums in the same order as below, so the same result to the bit)
+        # channel's sums in the same order as below, so the same result to the bit); integer
+        # samples' sums are integers below 2**53, exact in float64 in any order: summed as
+        # int64 (the same values, faster)
         want_grey = grey.shape[0] > 0
+        exact = _integer_samples(vals)
         for a in range(n_t):
             row = vals[a]
             for g in range(n_seg):
-                r1 = r2 = g1 = g2 = b1 = b2 = 0.0
-                level = 0.0
-                for k in range(g * m, (g + 1) * m):
-                    v0 = float(row[k, 0])
-                    v1 = float(row[k, 1])
-                    v2 = float(row[k, 2])
-                    r1 += v0
-                    r2 += v0 * v0
-                    g1 += v1
-                    g2 += v1 * v1
-                    b1 += v2
-                    b2 += v2 * v2
-                    if want_grey:
-                        # as segment_levels adds (a float32 sample's float() stays float32)
-                        v = 0.0
-                        v += v0
-                        v += v1
-                        v += v2
-                        level += v / 3
+                if exact:
+                    r1, r2, g1, g2, b1, b2 = _integer_sums(row, g * m, (g + 1) * m)
+                else:
+                    r1 = r2 = g1 = g2 = b1 = b2 = 0.0
+                    for k in range(g * m, (g + 1) * m):
+                        v0 = float(row[k, 0])
+                        v1 = float(row[k, 1])
+                        v2 = float(row[k, 2])
+                        r1 += v0
+                        r2 += v0 * v0
+                        g1 += v1
+                        g2 += v1 * v1
+                        b1 += v2
+                        b2 += v2 * v2
                 if want_grey:
-                    grey[a, g] = level / m
+                    grey[a, g] = _mean_grey(row, g * m, (g + 1) * m, exact)
                 total = 0.0
                 mean = r1 / m
                 total += max(r2 / m - mean * mean, 0.0)

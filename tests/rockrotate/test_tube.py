@@ -228,3 +228,25 @@ def test_line_maps_and_column_interpolation_are_numpys():
     interp_columns(t, t[nodes], values, out)
     for j in range(8):
         np.testing.assert_array_equal(out[:, j], np.interp(t, t[nodes], values[:, j]))
+
+
+def test_segment_std_integer_sums_are_the_float_walk():
+    # integer samples are summed as int64 (exact, as the float64 walk is below 2**53) and
+    # their grey thirds looked up: the same bits as the float walk (float32 samples of the
+    # same uint8 values; the general channel loop, padded with a constant fourth channel,
+    # for uint16)
+    from rockrotate.kernels import segment_std
+
+    rng = np.random.default_rng(12)
+    vals = rng.integers(0, 256, (6, 90, 3)).astype(np.uint8)
+    std, grey = np.empty((6, 3)), np.empty((6, 3))
+    segment_std(vals, 3, std, grey)
+    walked = np.empty((6, 3)), np.empty((6, 3))
+    segment_std(vals.astype(np.float32), 3, *walked)
+    np.testing.assert_array_equal(std, walked[0])
+    np.testing.assert_array_equal(grey, walked[1])
+    deep = rng.integers(0, 65536, (6, 90, 3)).astype(np.uint16)
+    segment_std(deep, 3, std, np.empty((0, 0)))
+    padded = np.concatenate([deep, np.full((6, 90, 1), 7, np.uint16)], axis=2)
+    segment_std(padded, 3, walked[0], np.empty((0, 0)))
+    np.testing.assert_array_equal(std, walked[0])
