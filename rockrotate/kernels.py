@@ -960,15 +960,21 @@ def segment_std(vals, n_seg, out, grey):
 
 
 @njit(**JIT)
-def line_maps(off_x, off_y, pos_x, pos_y, map_x, map_y):
-    """``cv2.remap``'s maps of lines: ``map[a, k] = off[a] + pos[k]`` (float32 sums, as
-    ``np.add.outer``), x and y in one pass. ``off_*`` (n_t,), ``pos_*`` (n_pos,), ``map_*``
-    (n_t, n_pos), all float32; returns 0."""
+def line_maps(t, s, start_x, start_y, dir_x, dir_y, normal_x, normal_y, map_x, map_y):
+    """``cv2.remap``'s maps of lines parallel to a side, x and y in one pass:
+    ``map[a, k] = float32(t[a] normal) + float32(start - 0.5 + s[k] dir)`` in float32 (the
+    float64 terms rounded to float32 first, as ``np.add.outer`` of the ``astype(float32)``
+    vectors has it; pixel centres are at integer + 0.5, remap's coordinate i is the centre
+    of pixel i). ``t`` (n_t,) offsets and ``s`` (n_pos,) positions float64 [px]; ``map_*``
+    (n_t, n_pos) float32; returns 0."""
     for a in range(map_x.shape[0]):
+        off_x = np.float32(t[a] * normal_x)
+        off_y = np.float32(t[a] * normal_y)
         for k in range(map_x.shape[1]):
-            map_x[a, k] = off_x[a] + pos_x[k]
-            map_y[a, k] = off_y[a] + pos_y[k]
+            map_x[a, k] = off_x + np.float32(start_x - 0.5 + s[k] * dir_x)
+            map_y[a, k] = off_y + np.float32(start_y - 0.5 + s[k] * dir_y)
     return 0
+
 
 @njit(**JIT)
 def interp_columns(x, xp, fp, out):
@@ -1122,59 +1128,61 @@ def rank_pair(values, mask, pick, k, out):
         Output.
 
     The selected values are copied once; a histogram of ``_RANK_BINS`` order-preserving
-    bins over their range finds the rank's bin, whose values are moved to the front, and so
-    on until a bin holds one value or few enough to sort.
+    bins over their range finds the rank's bin, whose values are moved to the front (the
+    smallest value above it noted for the next rank), and so on until a bin holds one value
+    or few enough to sort.
     """
-    held = np.empty(values.size)
+    held = np.empty(values.size, values.dtype)
     n = 0
+    lo = np.inf
+    hi = -np.inf
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
             if pick < 0 or mask[i, j] == pick:
-                held[n] = values[i, j]
+                v = values[i, j]
+                held[n] = v
+                lo = min(lo, float(v))
+                hi = max(hi, float(v))
                 n += 1
     hist = np.empty(_RANK_BINS, np.int64)
-    m = n         # held[:m] are the candidates, holding ranks below .. below + m - 1
+    m = n          # held[:m] are the candidates, in [lo, hi], holding ranks below .. + m - 1
     below = 0
-    while True:
-        lo = hi = held[0]
-        for q in range(1, m):
-            lo = min(lo, held[q])
-            hi = max(hi, held[q])
-        if lo == hi or m <= _RANK_SORT:
-            break
+    above = np.inf   # the smallest value above the candidates
+    while lo < hi and m > _RANK_SORT:
+        base = lo
         scale = (_RANK_BINS - 1) / (hi - lo)
         hist[:] = 0
         for q in range(m):
-            hist[min(int((held[q] - lo) * scale), _RANK_BINS - 1)] += 1
+            hist[min(int((float(held[q]) - base) * scale), _RANK_BINS - 1)] += 1
         b = 0
         while below + hist[b] <= k:
             below += hist[b]
             b += 1
-        # the bin's values to the front (the bin is order-preserving: all ranks below it
-        # are counted in ``below``)
+        # the bin's values to the front (the bins preserve order: the ranks under it are
+        # counted in ``below``, the values over it are larger than all of its own)
         kept = 0
+        lo = np.inf
+        hi = -np.inf
         for q in range(m):
-            if min(int((held[q] - lo) * scale), _RANK_BINS - 1) == b:
+            v = float(held[q])
+            c = min(int((v - base) * scale), _RANK_BINS - 1)
+            if c == b:
                 held[kept] = held[q]
                 kept += 1
+                lo = min(lo, v)
+                hi = max(hi, v)
+            elif c > b:
+                above = min(above, v)
         m = kept
     if lo == hi:
+        # all candidates equal
         out[0] = lo
+        out[1] = lo if (k + 1 < below + m or k + 1 >= n) else above
     else:
-        out[0] = np.sort(held[:m])[k - below]
-    # the next rank: the same value while it repeats, else the smallest value above it
-    v = out[0]
-    n_le = 0
-    above = np.inf
-    for i in range(values.shape[0]):
-        for j in range(values.shape[1]):
-            if pick < 0 or mask[i, j] == pick:
-                w = float(values[i, j])
-                if w <= v:
-                    n_le += 1
-                elif w < above:
-                    above = w
-    out[1] = v if (n_le > k + 1 or k + 1 >= n) else above
+        ranked = np.sort(held[:m])
+        q = k - below
+        out[0] = ranked[q]
+        out[1] = ranked[q + 1] if q + 1 < m else (out[0] if k + 1 >= n else above)
 
 
 @njit(**JIT)

@@ -366,14 +366,14 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg, i
     lines = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg,
                       levels=True)
     var_first = lines.std
-    found, edges = _crossings(var_first, t[first], search_px)
+    found, edges = _crossings(var_first, lines.t, search_px)
     edges = edges[found]
     centres = s.reshape(n_seg, per_seg).mean(axis=1)
     if not edges.size:
         return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
             lines
     var = np.empty((t.size, n_seg))
-    interp_columns(t, t[first], var_first, var)
+    interp_columns(t, lines.t, var_first, var)
     # the first pass's own lines hold their values already (interpolated at the nodes)
     sampled = np.zeros(t.size, dtype=bool)
     sampled[first] = True
@@ -412,12 +412,10 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     ``levels`` a :class:`_Lines` that also holds each line's mean grey and its samples."""
     import cv2
 
-    # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
     map_x = np.empty((t.size, s.size), np.float32)
     map_y = np.empty((t.size, s.size), np.float32)
-    line_maps((t * normal[0]).astype(np.float32), (t * normal[1]).astype(np.float32),
-              (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32),
-              (start_xy[1] - 0.5 + s * direction[1]).astype(np.float32), map_x, map_y)
+    line_maps(t, s, float(start_xy[0]), float(start_xy[1]), float(direction[0]),
+              float(direction[1]), float(normal[0]), float(normal[1]), map_x, map_y)
     src = rgb if rgb.dtype in (np.uint8, np.uint16, np.float32) else rgb.astype(np.float32)
     vals = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                      borderValue=0)
@@ -429,10 +427,12 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     vals = np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1))
     segment_std(vals, n_seg, var, mean)
     unit = 255.0 / 65535.0 if rgb.dtype == np.uint16 else 255.0 if rgb.dtype.kind == "f" else 1.0
-    var *= unit
+    if unit != 1.0:
+        var *= unit
+        mean *= unit
     if not levels:
         return var
-    return _Lines(t=t, std=var, mean=mean * unit, samples=vals, unit=unit)
+    return _Lines(t=t, std=var, mean=mean, samples=vals, unit=unit)
 
 
 def _crossing(profile, t, search_px):

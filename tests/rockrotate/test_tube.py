@@ -214,12 +214,15 @@ def test_line_maps_and_column_interpolation_are_numpys():
     from rockrotate.kernels import interp_columns, line_maps
 
     rng = np.random.default_rng(10)
-    off = rng.normal(0, 50, (2, 37)).astype(np.float32)
-    pos = rng.uniform(-5, 4000, (2, 61)).astype(np.float32)
+    t, s = rng.normal(0, 50, 37), rng.uniform(0, 4000, 61)
+    start, direction = rng.uniform(-5, 3000, 2), np.array([0.8, -0.6])
+    normal = np.array([0.6, 0.8])
     maps = np.empty((2, 37, 61), np.float32)
-    line_maps(off[0], off[1], pos[0], pos[1], maps[0], maps[1])
-    np.testing.assert_array_equal(maps[0], np.add.outer(off[0], pos[0]))
-    np.testing.assert_array_equal(maps[1], np.add.outer(off[1], pos[1]))
+    line_maps(t, s, *start, *direction, *normal, maps[0], maps[1])
+    for c in range(2):
+        want = np.add.outer((t * normal[c]).astype(np.float32),
+                            (start[c] - 0.5 + s * direction[c]).astype(np.float32))
+        np.testing.assert_array_equal(maps[c], want)
     t = np.arange(-80.0, 40.25 + 0.125, 0.25)     # the last line off the every-4th grid
     nodes = np.r_[np.arange(0, t.size, 4), t.size - 1]
     values = rng.standard_exponential((nodes.size, 8)) * 20
