@@ -1014,15 +1014,22 @@ def texture_std(mean, mean2, std):
 
 
 @njit(**JIT)
-def texture_levels(std, scale, levels):
+def texture_levels(std, scale, levels, hist):
     """``levels = clip(std * scale, 0, 255).astype(uint8)`` with ``scale`` rounded to float32
-    first, as NumPy has a float32 array times a Python float. ``std`` (H, W) float32,
-    ``levels`` (H, W) uint8; returns 0."""
+    first, as NumPy has a float32 array times a Python float, and their histogram
+    (``cv2.calcHist``'s 256 bins, float32 counts). ``std`` (H, W) float32, ``levels`` (H, W)
+    uint8, ``hist`` (256,) float32; returns 0."""
     s = np.float32(scale)
+    counts = np.zeros(256, np.int64)
     for i in range(std.shape[0]):
         for j in range(std.shape[1]):
-            levels[i, j] = min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0))
+            v = np.uint8(min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0)))
+            levels[i, j] = v
+            counts[v] += 1
+    for v in range(256):
+        hist[v] = counts[v]
     return 0
+
 
 @njit(**JIT)
 def profile_crossings(profiles, t, search_px, window, drop_fraction, tail_fraction, found,
