@@ -1095,12 +1095,14 @@ def wall_edges(t, std, mean, dark, found, edge, far, gap_match, wall_step, band_
             if t[k] >= far:
                 column[m] = std[k, j]
                 m += 1
-        floor = np.median(column[:m])
+        floor = np.median(column[:m])     # the surroundings' texture (tube._crossing's)
         faint = max(floor + max(3.0, 0.5 * floor), band_texture * top)
         for k in range(first, n):
             if t[k - 1] > e + 0.5 and abs(mean[k - 1, j] - gaps) <= gap_match and \
                     abs(mean[k, j] - mean[k - 1, j]) >= wall_step / 2 and \
                     abs(mean[min(k + 1, n - 1), j] - mean[k - 1, j]) >= wall_step:
+                # the step (sharp: half of it within one line): halfway between the band's
+                # last line and the wall 2 lines on
                 band = mean[k - 1, j]
                 outer = mean[min(k + 2, n - 1), j]
                 mid = 0.5 * (band + outer)
@@ -1111,7 +1113,7 @@ def wall_edges(t, std, mean, dark, found, edge, far, gap_match, wall_step, band_
                 wall[j] = t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1])
                 break
             if t[k] > e + 1.5 and (abs(mean[k, j] - gaps) > gap_match or std[k, j] > faint):
-                break
+                break   # past the edge's blurred tail: not the gaps' look
 
 
 _RANK_BINS = 1024   # histogram bins of a pass of :func:`rank_pair`

@@ -412,6 +412,7 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     ``levels`` a :class:`_Lines` that also holds each line's mean grey and its samples."""
     import cv2
 
+    # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
     map_x = np.empty((t.size, s.size), np.float32)
     map_y = np.empty((t.size, s.size), np.float32)
     line_maps(t, s, float(start_xy[0]), float(start_xy[1]), float(direction[0]),
@@ -508,9 +509,9 @@ def _wall_edges(lines: _Lines, dark: NDArray, found, edges, search_px):
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
     :func:`_crossing` finds the surroundings: the lines beyond ``search_px`` / 2), until the
     mean steps by at least ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more
-    beyond the edge: the wall's edge is where the mean crosses halfway. ``found``, ``edges``: each segment's texture end
-    [px]; ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed on those 1-8 px
-    inside the edges only.
+    beyond the edge: the wall's edge is where the mean crosses halfway. ``found``,
+    ``edges``: each segment's texture end [px]; ``dark``: the lines' dark levels
+    (:meth:`_Lines.dark`), needed on those 1-8 px inside the edges only.
     """
     wall_found = np.empty(edges.size, dtype=bool)
     walls = np.empty(edges.size)
