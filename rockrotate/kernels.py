@@ -967,12 +967,17 @@ def line_maps(t, s, start_x, start_y, dir_x, dir_y, normal_x, normal_y, map_x, m
     vectors has it; pixel centres are at integer + 0.5, remap's coordinate i is the centre
     of pixel i). ``t`` (n_t,) offsets and ``s`` (n_pos,) positions float64 [px]; ``map_*``
     (n_t, n_pos) float32; returns 0."""
+    pos_x = np.empty(s.size, np.float32)
+    pos_y = np.empty(s.size, np.float32)
+    for k in range(s.size):
+        pos_x[k] = start_x - 0.5 + s[k] * dir_x
+        pos_y[k] = start_y - 0.5 + s[k] * dir_y
     for a in range(map_x.shape[0]):
         off_x = np.float32(t[a] * normal_x)
         off_y = np.float32(t[a] * normal_y)
-        for k in range(map_x.shape[1]):
-            map_x[a, k] = off_x + np.float32(start_x - 0.5 + s[k] * dir_x)
-            map_y[a, k] = off_y + np.float32(start_y - 0.5 + s[k] * dir_y)
+        for k in range(s.size):
+            map_x[a, k] = off_x + pos_x[k]
+            map_y[a, k] = off_y + pos_y[k]
     return 0
 
 
@@ -1014,20 +1019,14 @@ def texture_std(mean, mean2, std):
 
 
 @njit(**JIT)
-def texture_levels(std, scale, levels, hist):
+def texture_levels(std, scale, levels):
     """``levels = clip(std * scale, 0, 255).astype(uint8)`` with ``scale`` rounded to float32
-    first, as NumPy has a float32 array times a Python float, and their histogram
-    (``cv2.calcHist``'s 256 bins, float32 counts). ``std`` (H, W) float32, ``levels`` (H, W)
-    uint8, ``hist`` (256,) float32; returns 0."""
+    first, as NumPy has a float32 array times a Python float. ``std`` (H, W) float32,
+    ``levels`` (H, W) uint8; returns 0."""
     s = np.float32(scale)
-    counts = np.zeros(256, np.int64)
     for i in range(std.shape[0]):
         for j in range(std.shape[1]):
-            v = np.uint8(min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0)))
-            levels[i, j] = v
-            counts[v] += 1
-    for v in range(256):
-        hist[v] = counts[v]
+            levels[i, j] = min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0))
     return 0
 
 

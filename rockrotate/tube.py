@@ -234,8 +234,7 @@ def _coarse_rectangle(rgb, step, name):
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
     scaled = np.empty(std.shape, np.uint8)
-    hist = np.empty(256, np.float32)      # cv2.calcHist's of scaled
-    texture_levels(std, 255.0 / top, scaled, hist)
+    texture_levels(std, 255.0 / top, scaled)
     level, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     contour = _largest_blob(mask, k)
     # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
@@ -244,6 +243,7 @@ def _coarse_rectangle(rgb, step, name):
     # surroundings; on the log of the texture it does not. The log threshold's region stands
     # when it is clearly the larger (else the linear one, which hugs the tube's edges): first
     # in pixel counts from the histogram, then in blob areas.
+    hist = cv2.calcHist([scaled], [0], None, [256], [0, 256]).ravel()
     log_level = _otsu_level(hist, np.log(np.arange(256) + 0.5))
     above = np.r_[np.cumsum(hist[::-1])[::-1], 0.0]   # pixels at or above each level
     if log_level < level and above[log_level + 1] > _WIDER_REGION * above[int(level) + 1]:

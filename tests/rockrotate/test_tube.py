@@ -203,11 +203,9 @@ def test_texture_kernels_are_the_numpy_expressions():
     texture_std(mean, mean2, std)
     np.testing.assert_array_equal(std.view(np.uint32), want.view(np.uint32))
     for scale in (255.0 / float(want.max()), 3.3):
-        levels, hist = np.empty(std.shape, np.uint8), np.empty(256, np.float32)
-        texture_levels(std, scale, levels, hist)
+        levels = np.empty(std.shape, np.uint8)
+        texture_levels(std, scale, levels)
         np.testing.assert_array_equal(levels, np.clip(want * scale, 0, 255).astype(np.uint8))
-        np.testing.assert_array_equal(hist, cv2.calcHist([levels], [0], None, [256],
-                                                         [0, 256]).ravel())
 
 
 def test_line_maps_and_column_interpolation_are_numpys():
