@@ -1,9 +1,11 @@
 """Numba kernels of rockrotate: classify tube-frame pixels with a colour look-up table and
 count them per cell in one pass (:func:`classify_tube`), with the dark-bead rules that read
-a pixel's surroundings (:func:`_context_label`, :func:`_flagged_label`); per-segment
-standard deviations of the tube finder's side profiles (:func:`segment_std`); pixels per label of a component image
-(:func:`label_areas`); the tube edge in a side profile (:func:`profile_crossing`); the
-colour LUT (:func:`build_lut`).
+a pixel's surroundings (:func:`_context_label`, :func:`_flagged_label`); the tube finder's
+coarse texture (:func:`texture_std`, :func:`texture_levels`, exact ranks :func:`rank_pair`)
+and its side profiles (maps :func:`line_maps`, per-segment standard deviations
+:func:`segment_std`, :func:`interp_columns`, the edges :func:`profile_crossing`,
+:func:`profile_crossings`, :func:`wall_edges`); pixels per label of a component image
+(:func:`label_areas`); the colour LUT (:func:`build_lut`).
 
 Kernels take plain arrays, never raise or allocate in their loops, and keep ``.py_func`` as
 the plain-Python version for tests. JIT options are copied locally (rockrotate never imports
@@ -14,7 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core.extending import overload
 
 from .segment import N_U, N_W
 
@@ -910,6 +913,57 @@ def segment_levels(vals, n_seg, quantile, full_scale, mean, dark):
                     break
 
 
+def _integer_samples(vals):
+    """Whether ``vals`` holds integers (compiled: a constant of the dtype)."""
+    return vals.dtype.kind in "ui"
+
+
+@overload(_integer_samples, jit_options=dict(nogil=True, cache=True))
+def _integer_samples_jit(vals):
+    integer = isinstance(vals.dtype, types.Integer)
+    return lambda vals: integer
+
+
+@njit(**JIT)
+def _integer_sums(row, lo, hi):
+    """Sums and sums of squares of the three channels of integer samples ``row[lo:hi]``
+    (int64, exact) as float64: (r, r^2, g, g^2, b, b^2)."""
+    r1 = r2 = g1 = g2 = b1 = b2 = 0
+    for k in range(lo, hi):
+        v0 = np.int64(row[k, 0])
+        v1 = np.int64(row[k, 1])
+        v2 = np.int64(row[k, 2])
+        r1 += v0
+        r2 += v0 * v0
+        g1 += v1
+        g2 += v1 * v1
+        b1 += v2
+        b2 += v2 * v2
+    return float(r1), float(r2), float(g1), float(g2), float(b1), float(b2)
+
+
+_THIRDS = np.arange(3 * 255 + 1) / 3.0   # a uint8 sample's channel sum / 3
+
+
+@njit(**JIT)
+def _mean_grey(row, lo, hi, exact):
+    """Mean grey of the samples ``row[lo:hi]`` as :func:`segment_levels` adds it (a float32
+    sample's float() stays float32); for integer samples the channel sum is exact, its
+    third a table look-up below 766."""
+    level = 0.0
+    for k in range(lo, hi):
+        if exact:
+            total = np.int64(row[k, 0]) + np.int64(row[k, 1]) + np.int64(row[k, 2])
+            level += _THIRDS[total] if total < _THIRDS.size else float(total) / 3
+        else:
+            v = 0.0
+            v += float(row[k, 0])
+            v += float(row[k, 1])
+            v += float(row[k, 2])
+            level += v / 3
+    return level / (hi - lo)
+
+
 @njit(**JIT)
 def segment_std(vals, n_seg, out, grey):
     """Standard deviation over positions, channels summed in quadrature, per segment; and
@@ -930,32 +984,30 @@ def segment_std(vals, n_seg, out, grey):
     m = n_pos // n_seg
     if n_ch == 3:
         # the three channels in one walk over the positions (six independent sums; each
-        # channel's sums in the same order as below, so the same result to the bit)
+        # channel's sums in the same order as below, so the same result to the bit); integer
+        # samples' sums are integers below 2**53, exact in float64 in any order: summed as
+        # int64 (the same values, faster)
         want_grey = grey.shape[0] > 0
+        exact = _integer_samples(vals)
         for a in range(n_t):
             row = vals[a]
             for g in range(n_seg):
-                r1 = r2 = g1 = g2 = b1 = b2 = 0.0
-                level = 0.0
-                for k in range(g * m, (g + 1) * m):
-                    v0 = float(row[k, 0])
-                    v1 = float(row[k, 1])
-                    v2 = float(row[k, 2])
-                    r1 += v0
-                    r2 += v0 * v0
-                    g1 += v1
-                    g2 += v1 * v1
-                    b1 += v2
-                    b2 += v2 * v2
-                    if want_grey:
-                        # as segment_levels adds (a float32 sample's float() stays float32)
-                        v = 0.0
-                        v += v0
-                        v += v1
-                        v += v2
-                        level += v / 3
+                if exact:
+                    r1, r2, g1, g2, b1, b2 = _integer_sums(row, g * m, (g + 1) * m)
+                else:
+                    r1 = r2 = g1 = g2 = b1 = b2 = 0.0
+                    for k in range(g * m, (g + 1) * m):
+                        v0 = float(row[k, 0])
+                        v1 = float(row[k, 1])
+                        v2 = float(row[k, 2])
+                        r1 += v0
+                        r2 += v0 * v0
+                        g1 += v1
+                        g2 += v1 * v1
+                        b1 += v2
+                        b2 += v2 * v2
                 if want_grey:
-                    grey[a, g] = level / m
+                    grey[a, g] = _mean_grey(row, g * m, (g + 1) * m, exact)
                 total = 0.0
                 mean = r1 / m
                 total += max(r2 / m - mean * mean, 0.0)
@@ -978,6 +1030,240 @@ def segment_std(vals, n_seg, out, grey):
                 mean = s1 / m
                 total += max(s2 / m - mean * mean, 0.0)
             out[a, g] = math.sqrt(total)
+
+
+@njit(**JIT)
+def line_maps(t, s, start_x, start_y, dir_x, dir_y, normal_x, normal_y, map_x, map_y):
+    """``cv2.remap``'s maps of lines parallel to a side, x and y in one pass:
+    ``map[a, k] = float32(t[a] normal) + float32(start - 0.5 + s[k] dir)`` in float32 (the
+    float64 terms rounded to float32 first, as ``np.add.outer`` of the ``astype(float32)``
+    vectors has it; pixel centres are at integer + 0.5, remap's coordinate i is the centre
+    of pixel i). ``t`` (n_t,) offsets and ``s`` (n_pos,) positions float64 [px]; ``map_*``
+    (n_t, n_pos) float32; returns 0."""
+    pos_x = np.empty(s.size, np.float32)
+    pos_y = np.empty(s.size, np.float32)
+    for k in range(s.size):
+        pos_x[k] = start_x - 0.5 + s[k] * dir_x
+        pos_y[k] = start_y - 0.5 + s[k] * dir_y
+    for a in range(map_x.shape[0]):
+        off_x = np.float32(t[a] * normal_x)
+        off_y = np.float32(t[a] * normal_y)
+        for k in range(s.size):
+            map_x[a, k] = off_x + pos_x[k]
+            map_y[a, k] = off_y + pos_y[k]
+    return 0
+
+
+@njit(**JIT)
+def interp_columns(x, xp, fp, out):
+    """``out[:, j] = np.interp(x, xp, fp[:, j])`` for every column, NumPy's arithmetic to the
+    bit (its slopes, a node's own value at the node, the last value at and past the last
+    node). ``x`` (n,) and ``xp`` (m,) increasing float64 with ``xp[0] <= x``; ``fp`` (m, c),
+    ``out`` (n, c) float64; returns 0."""
+    m = xp.size
+    for j in range(fp.shape[1]):
+        q = 0
+        for i in range(x.size):
+            v = x[i]
+            while q + 1 < m and xp[q + 1] <= v:
+                q += 1
+            if q == m - 1 or xp[q] == v:
+                out[i, j] = fp[q, j]
+            else:
+                slope = (fp[q + 1, j] - fp[q, j]) / (xp[q + 1] - xp[q])
+                out[i, j] = slope * (v - xp[q]) + fp[q, j]
+                if np.isnan(out[i, j]):
+                    out[i, j] = slope * (v - xp[q + 1]) + fp[q + 1, j]
+                    if np.isnan(out[i, j]) and fp[q, j] == fp[q + 1, j]:
+                        out[i, j] = fp[q, j]
+    return 0
+
+@njit(**JIT)
+def texture_std(mean, mean2, std):
+    """Local standard deviation from local means of the grey and its square:
+    ``std = sqrt(max(mean2 - mean * mean, 0))`` in float32 as NumPy's ufuncs compute it.
+    All (H, W) float32; returns 0."""
+    zero = np.float32(0.0)
+    for i in range(std.shape[0]):
+        for j in range(std.shape[1]):
+            m = mean[i, j]
+            std[i, j] = np.sqrt(max(np.float32(mean2[i, j] - np.float32(m * m)), zero))
+    return 0
+
+
+@njit(**JIT)
+def texture_levels(std, scale, levels):
+    """``levels = clip(std * scale, 0, 255).astype(uint8)`` with ``scale`` rounded to float32
+    first, as NumPy has a float32 array times a Python float. ``std`` (H, W) float32,
+    ``levels`` (H, W) uint8; returns 0."""
+    s = np.float32(scale)
+    for i in range(std.shape[0]):
+        for j in range(std.shape[1]):
+            levels[i, j] = min(max(np.float32(std[i, j] * s), np.float32(0.0)), np.float32(255.0))
+    return 0
+
+
+@njit(**JIT)
+def profile_crossings(profiles, t, search_px, window, drop_fraction, tail_fraction, found,
+                      edge):
+    """:func:`profile_crossing` of each column of ``profiles`` (n_t, n_seg): ``found[j]``
+    (bool) and ``edge[j]`` [px] (0 when not found)."""
+    for j in range(profiles.shape[1]):
+        found[j], edge[j] = profile_crossing(profiles[:, j], t, search_px, window,
+                                             drop_fraction, tail_fraction)
+
+
+@njit(**JIT)
+def wall_edges(t, std, mean, dark, found, edge, far, gap_match, wall_step, band_texture,
+               wall_found, wall):
+    """The tube finder's wall rule (``tube._wall_edges``) for every segment ``j`` with
+    ``found[j]``: ``wall_found[j]`` and the wall's offset ``wall[j]`` [px].
+
+    Parameters
+    ----------
+    t : (n_t,) float64
+        Line offsets [px], increasing.
+    std, mean, dark : (n_t, n_seg) float64
+        Per line and segment: texture, mean grey and dark level (``dark`` needed on the
+        lines 1-8 px inside each edge only) [grey levels].
+    found, edge : (n_seg,) bool, float64
+        The texture's end per segment (where found) [px].
+    far : float
+        The surroundings' texture is the median of the lines' at offsets ``t >= far`` [px].
+    gap_match, wall_step, band_texture : float
+        ``tube._GAP_MATCH``, ``_WALL_STEP``, ``_BAND_TEXTURE``.
+    wall_found, wall : (n_seg,) bool, float64
+        Output.
+    """
+    n = t.size
+    column = np.empty(n)
+    for j in range(std.shape[1]):
+        wall_found[j] = False
+        wall[j] = 0.0
+        if not found[j]:
+            continue
+        e = edge[j]
+        # the lines 1-8 px inside the edge: their most texture and darkest level; the
+        # first line beyond e + 0.5
+        n_inside = 0
+        top = 0.0
+        gaps = 0.0
+        for k in range(n):
+            if t[k] < e - 1.0 and t[k] >= e - 8.0:
+                if n_inside == 0 or std[k, j] > top:
+                    top = std[k, j]
+                if n_inside == 0 or dark[k, j] < gaps:
+                    gaps = dark[k, j]
+                n_inside += 1
+        first = n
+        for k in range(n):
+            if t[k] > e + 0.5:
+                first = k
+                break
+        if n_inside == 0 or n - first < 2 or first == 0:
+            continue
+        m = 0
+        for k in range(n):
+            if t[k] >= far:
+                column[m] = std[k, j]
+                m += 1
+        floor = np.median(column[:m])     # the surroundings' texture (tube._crossing's)
+        faint = max(floor + max(3.0, 0.5 * floor), band_texture * top)
+        for k in range(first, n):
+            if t[k - 1] > e + 0.5 and abs(mean[k - 1, j] - gaps) <= gap_match and \
+                    abs(mean[k, j] - mean[k - 1, j]) >= wall_step / 2 and \
+                    abs(mean[min(k + 1, n - 1), j] - mean[k - 1, j]) >= wall_step:
+                # the step (sharp: half of it within one line): halfway between the band's
+                # last line and the wall 2 lines on
+                band = mean[k - 1, j]
+                outer = mean[min(k + 2, n - 1), j]
+                mid = 0.5 * (band + outer)
+                lo = mean[k - 1, j] - mid
+                hi = mean[k, j] - mid
+                f = lo / (lo - hi) if lo != hi else 0.5
+                wall_found[j] = True
+                wall[j] = t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1])
+                break
+            if t[k] > e + 1.5 and (abs(mean[k, j] - gaps) > gap_match or std[k, j] > faint):
+                break   # past the edge's blurred tail: not the gaps' look
+
+
+_RANK_BINS = 1024   # histogram bins of a pass of :func:`rank_pair`
+_RANK_SORT = 256    # a bin with at most this many values is sorted
+
+
+@njit(**JIT)
+def rank_pair(values, mask, pick, k, out):
+    """The ``k``-th and ``k + 1``-th smallest (0-based; the ``k``-th again past the last) of
+    the selected ``values``, exactly (``np.partition``'s values): ``out[0]``, ``out[1]``.
+
+    Parameters
+    ----------
+    values : (H, W) float32 (any strides), no NaN
+    mask : (H, W) bool, or any shape when ``pick`` < 0
+        Selects the values where ``mask == pick``; all of them when ``pick`` < 0.
+    pick : int
+    k : int
+        In [0, count of the selected values).
+    out : (2,) float64
+        Output.
+
+    The selected values are copied once; a histogram of ``_RANK_BINS`` order-preserving
+    bins over their range finds the rank's bin, whose values are moved to the front (the
+    smallest value above it noted for the next rank), and so on until a bin holds one value
+    or few enough to sort.
+    """
+    held = np.empty(values.size, values.dtype)
+    n = 0
+    lo = np.inf
+    hi = -np.inf
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if pick < 0 or mask[i, j] == pick:
+                v = values[i, j]
+                held[n] = v
+                lo = min(lo, float(v))
+                hi = max(hi, float(v))
+                n += 1
+    hist = np.empty(_RANK_BINS, np.int64)
+    m = n          # held[:m] are the candidates, in [lo, hi], holding ranks below .. + m - 1
+    below = 0
+    above = np.inf   # the smallest value above the candidates
+    while lo < hi and m > _RANK_SORT:
+        base = lo
+        scale = (_RANK_BINS - 1) / (hi - lo)
+        hist[:] = 0
+        for q in range(m):
+            hist[min(int((float(held[q]) - base) * scale), _RANK_BINS - 1)] += 1
+        b = 0
+        while below + hist[b] <= k:
+            below += hist[b]
+            b += 1
+        # the bin's values to the front (the bins preserve order: the ranks under it are
+        # counted in ``below``, the values over it are larger than all of its own)
+        kept = 0
+        lo = np.inf
+        hi = -np.inf
+        for q in range(m):
+            v = float(held[q])
+            c = min(int((v - base) * scale), _RANK_BINS - 1)
+            if c == b:
+                held[kept] = held[q]
+                kept += 1
+                lo = min(lo, v)
+                hi = max(hi, v)
+            elif c > b:
+                above = min(above, v)
+        m = kept
+    if lo == hi:
+        # all candidates equal
+        out[0] = lo
+        out[1] = lo if (k + 1 < below + m or k + 1 >= n) else above
+    else:
+        ranked = np.sort(held[:m])
+        q = k - below
+        out[0] = ranked[q]
+        out[1] = ranked[q + 1] if q + 1 < m else (out[0] if k + 1 >= n else above)
 
 
 @njit(**JIT)

@@ -17,7 +17,7 @@ resolution: along lines parallel to the side the variance of the pixel values is
 crosses halfway between the two levels (a long, faint tail beyond a sudden drop of the texture
 is a noisy or JPEG-ringing wall, not beads). Where a bed stops short of the wall (an empty top,
 an end), an untextured band at the level of the bed's gaps followed by a sharp brightness step
-is the wall's edge (:func:`_wall_edge`). Fitting a line to the crossing in several segments per
+is the wall's edge (:func:`_wall_edges`). Fitting a line to the crossing in several segments per
 side also refines the angle. Both steps use only contrast (texture, and brightness at a wall's
 edge), not any colour.
 """
@@ -30,7 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import profile_crossing, segment_levels, segment_std, strided_grey
+from .kernels import (interp_columns, line_maps, profile_crossing, profile_crossings,
+                      rank_pair, segment_levels, segment_std, strided_grey, texture_levels,
+                      texture_std, wall_edges)
 
 __all__ = ["TubeGeometry", "find_tube", "tube_from_roi", "parse_roi"]
 
@@ -173,6 +175,7 @@ _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its gr
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
 _GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
 _BAND_TEXTURE = 0.3       # ... and is at most this textured, relative to the bed's edge [-]
+_NO_MASK = np.zeros((1, 1), dtype=bool)   # kernels.rank_pair's mask when it takes all values
 
 
 def find_tube(rgb: NDArray, *, name: str = "image") -> TubeGeometry:
@@ -223,13 +226,15 @@ def _coarse_rectangle(rgb, step, name):
     k = _TEXTURE_WINDOW
     mean = cv2.boxFilter(small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     mean2 = cv2.boxFilter(small * small, -1, (k, k), borderType=cv2.BORDER_REFLECT)
-    std = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
+    std = np.empty_like(mean)
+    texture_std(mean, mean2, std)
     # level statistics on every other coarse pixel (the texture varies over a bead, not a px)
     thin = std[::2, ::2]
-    top = float(np.percentile(thin, 99.5))
+    top = _quantile(thin, 99.5 / 100, thin.size)    # np.percentile(thin, 99.5)
     if not top > 0:
         raise RockrotateError(f"{name}: no bead-filled tube found (the image is uniform)")
-    scaled = np.clip(std * (255.0 / top), 0, 255).astype(np.uint8)
+    scaled = np.empty(std.shape, np.uint8)
+    texture_levels(std, 255.0 / top, scaled)
     level, mask = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     contour = _largest_blob(mask, k)
     # The texture's contrast is a ratio: a black bead's shading is textured as a white bead's
@@ -250,13 +255,14 @@ def _coarse_rectangle(rgb, step, name):
         raise RockrotateError(f"{name}: no bead-filled tube found (no textured region)")
     region = np.zeros(std.shape, np.uint8)
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED)
-    region = region.astype(bool)
+    region = region.view(bool)     # drawn with 1: the 0/1 bytes are the bools
     thin_region = region[::2, ::2]
     # the texture that the bed's least share of the region reaches
-    inside = float(np.quantile(thin[thin_region], 1.0 - _MIN_BED_SHARE)) \
-        if np.any(thin_region) else 0.0
-    outside = float(np.median(thin[~thin_region])) if np.any(~thin_region) else 0.0
-    if region.sum() < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
+    n_in = np.count_nonzero(thin_region)
+    inside = _quantile(thin, 1.0 - _MIN_BED_SHARE, n_in, thin_region, True) if n_in else 0.0
+    n_out = thin_region.size - n_in
+    outside = _median(thin, n_out, thin_region, False) if n_out else 0.0
+    if np.count_nonzero(region) < 64 or inside < _MIN_CONTRAST * max(outside, 1.0):
         raise RockrotateError(f"{name}: no bead-filled tube found (texture {inside:.1f} inside vs "
                               f"{outside:.1f} outside, grey levels)")
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(contour.astype(np.float32))
@@ -275,6 +281,32 @@ def _coarse_rectangle(rgb, step, name):
         ex = -ex
     angle_deg = math.degrees(math.atan2(-ex[1], ex[0]))
     return _from_centre((cx, cy), angle_deg, max(rw, 2.0), max(rh, 2.0))
+
+
+def _quantile(values, q, n, mask=None, pick=-1) -> float:
+    """``np.quantile(values[mask == pick], q)`` (all ``values`` without a mask) of the ``n``
+    selected float32 values, to the bit: its linear interpolation between the two
+    neighbouring ranks, in float32 as NumPy has it, of the ranks found by
+    ``kernels.rank_pair``."""
+    virtual = (n - 1) * q
+    k = n - 1 if virtual >= n - 1 else int(math.floor(virtual))
+    pair = np.empty(2)
+    rank_pair(values, _NO_MASK if mask is None else mask, pick, k, pair)
+    a, b = np.float32(pair[0]), np.float32(pair[1])
+    if virtual >= n - 1:
+        return float(a)
+    gamma = virtual - k
+    diff = b - a
+    return float(b - diff * np.float32(1 - gamma) if gamma >= 0.5 else a + diff * np.float32(gamma))
+
+
+def _median(values, n, mask, pick) -> float:
+    """``np.median(values[mask == pick])`` of the ``n`` selected float32 values, to the bit
+    (the mean of the two middle ranks in float32 for an even count)."""
+    pair = np.empty(2)
+    rank_pair(values, mask, pick, (n - 1) // 2, pair)
+    a, b = np.float32(pair[0]), np.float32(pair[1])
+    return float(a if n % 2 else (a + b) / np.float32(2))
 
 
 def _largest_blob(mask, k):
@@ -334,17 +366,18 @@ def _side_profiles(rgb, start_xy, direction, normal, length, search_px, n_seg, i
     lines = _line_std(rgb, start_xy, direction, normal, s, t[first], n_seg, per_seg,
                       levels=True)
     var_first = lines.std
-    edges = [_crossing(var_first[:, j], t[first], search_px) for j in range(n_seg)]
-    edges = [e for e in edges if e is not None]
+    found, edges = _crossings(var_first, lines.t, search_px)
+    edges = edges[found]
     centres = s.reshape(n_seg, per_seg).mean(axis=1)
-    if not edges:
+    if not edges.size:
         return _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg), t, centres, \
             lines
-    var = np.stack([np.interp(t, t[first], var_first[:, j]) for j in range(n_seg)], axis=1)
+    var = np.empty((t.size, n_seg))
+    interp_columns(t, lines.t, var_first, var)
     # the first pass's own lines hold their values already (interpolated at the nodes)
     sampled = np.zeros(t.size, dtype=bool)
     sampled[first] = True
-    near = np.flatnonzero((t >= min(edges) - _FINE_MARGIN) & (t <= max(edges) + _FINE_MARGIN)
+    near = np.flatnonzero((t >= edges.min() - _FINE_MARGIN) & (t <= edges.max() + _FINE_MARGIN)
                           & ~sampled)
     var[near] = _line_std(rgb, start_xy, direction, normal, s, t[near], n_seg, per_seg)
     return var, t, centres, lines
@@ -380,10 +413,10 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     import cv2
 
     # pixel centres are at integer + 0.5: remap's coordinate i is the centre of pixel i
-    map_x = np.add.outer((t * normal[0]).astype(np.float32),
-                         (start_xy[0] - 0.5 + s * direction[0]).astype(np.float32))
-    map_y = np.add.outer((t * normal[1]).astype(np.float32),
-                         (start_xy[1] - 0.5 + s * direction[1]).astype(np.float32))
+    map_x = np.empty((t.size, s.size), np.float32)
+    map_y = np.empty((t.size, s.size), np.float32)
+    line_maps(t, s, float(start_xy[0]), float(start_xy[1]), float(direction[0]),
+              float(direction[1]), float(normal[0]), float(normal[1]), map_x, map_y)
     src = rgb if rgb.dtype in (np.uint8, np.uint16, np.float32) else rgb.astype(np.float32)
     vals = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                      borderValue=0)
@@ -395,10 +428,12 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     vals = np.ascontiguousarray(vals.reshape(t.size, n_seg * per_seg, -1))
     segment_std(vals, n_seg, var, mean)
     unit = 255.0 / 65535.0 if rgb.dtype == np.uint16 else 255.0 if rgb.dtype.kind == "f" else 1.0
-    var *= unit
+    if unit != 1.0:
+        var *= unit
+        mean *= unit
     if not levels:
         return var
-    return _Lines(t=t, std=var, mean=mean * unit, samples=vals, unit=unit)
+    return _Lines(t=t, std=var, mean=mean, samples=vals, unit=unit)
 
 
 def _crossing(profile, t, search_px):
@@ -413,6 +448,16 @@ def _crossing(profile, t, search_px):
     found, edge = profile_crossing(profile, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP,
                                    _TAIL_FRACTION)
     return float(edge) if found else None
+
+
+def _crossings(profiles, t, search_px):
+    """:func:`_crossing` of each column of ``profiles`` (n_t, n_seg), in one call: found
+    (n_seg,) bool and the edges (n_seg,) [px] (0 where not found)."""
+    found = np.empty(profiles.shape[1], dtype=bool)
+    edges = np.empty(profiles.shape[1])
+    profile_crossings(profiles, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP, _TAIL_FRACTION,
+                      found, edges)
+    return found, edges
 
 
 def _crossing_py(profile, t, search_px):
@@ -451,48 +496,28 @@ def _crossing_py(profile, t, search_px):
     return float(t[j] + min(max(f, 0.0), 1.0) * dt)
 
 
-def _inside_band(t, edge: float) -> NDArray[np.bool_]:
-    """The lines ``t`` [px] 1-8 px inside ``edge`` [px], whose dark levels the wall-edge rule
-    reads (:func:`_wall_edge`)."""
-    return (t < edge - 1.0) & (t >= edge - 8.0)
-
-
-def _wall_edge(lines: _Lines, dark: NDArray, j: int, edge: float, floor: float):
-    """Offset of the tube wall beyond a bed that stops short of it, or None.
+def _wall_edges(lines: _Lines, dark: NDArray, found, edges, search_px):
+    """Offset of the tube wall beyond a bed that stops short of it, per segment: found
+    (n_seg,) bool and the offsets (n_seg,) [px] (``kernels.wall_edges``).
 
     Where the bed does not fill the tube (its empty top, or an end), the texture ends at the
     bed's surface and the tube goes on as a band that shows what the gaps between the beads
     show: the backdrop through the tube, or beads further back, shadowed, faintly textured.
-    Segment ``j``'s wall is there when the lines from ``edge`` + 1.5 px outwards (the edge's
+    Segment ``j``'s wall is there when the lines from its edge + 1.5 px outwards (the edge's
     blurred tail before that may look like anything) stay within ``_GAP_MATCH`` of the gaps'
-    level (the darkest of the dark levels of the bed's lines 1-8 px inside ``edge``) and at
+    level (the darkest of the dark levels of the bed's lines 1-8 px inside the edge) and at
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
-    :func:`_crossing` finds the surroundings), until the mean steps by at least ``_WALL_STEP``
-    from a line at the gaps' level 0.5 px or more beyond ``edge``: the wall's edge is where
-    the mean crosses halfway. ``dark``: the lines' dark levels (:meth:`_Lines.dark`), needed
-    on those 1-8 px inside ``edge`` only.
+    :func:`_crossing` finds the surroundings: the lines beyond ``search_px`` / 2), until the
+    mean steps by at least ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more
+    beyond the edge: the wall's edge is where the mean crosses halfway. ``found``,
+    ``edges``: each segment's texture end [px]; ``dark``: the lines' dark levels
+    (:meth:`_Lines.dark`), needed on those 1-8 px inside the edges only.
     """
-    t, std, mean = lines.t, lines.std[:, j], lines.mean[:, j]
-    inside = _inside_band(t, edge)
-    beyond = np.flatnonzero(t > edge + 0.5)
-    if not inside.any() or beyond.size < 2 or beyond[0] == 0:
-        return None
-    faint = max(floor + max(3.0, 0.5 * floor), _BAND_TEXTURE * float(std[inside].max()))
-    gaps = float(dark[inside, j].min())
-    for k in beyond:
-        if t[k - 1] > edge + 0.5 and abs(mean[k - 1] - gaps) <= _GAP_MATCH and \
-                abs(mean[k] - mean[k - 1]) >= _WALL_STEP / 2 and \
-                abs(mean[min(k + 1, t.size - 1)] - mean[k - 1]) >= _WALL_STEP:
-            # the step (sharp: half of it within one line): halfway between the band's last
-            # line and the wall 2 lines on
-            band, outer = float(mean[k - 1]), float(mean[min(k + 2, t.size - 1)])
-            mid = 0.5 * (band + outer)
-            lo, hi = mean[k - 1] - mid, mean[k] - mid
-            f = lo / (lo - hi) if lo != hi else 0.5
-            return float(t[k - 1] + min(max(f, 0.0), 1.0) * (t[k] - t[k - 1]))
-        if t[k] > edge + 1.5 and (abs(mean[k] - gaps) > _GAP_MATCH or std[k] > faint):
-            return None   # past the edge's blurred tail: not the gaps' look
-    return None
+    wall_found = np.empty(edges.size, dtype=bool)
+    walls = np.empty(edges.size)
+    wall_edges(lines.t, lines.std, lines.mean, dark, found, edges, search_px / 2, _GAP_MATCH,
+               _WALL_STEP, _BAND_TEXTURE, wall_found, walls)
+    return wall_found, walls
 
 
 def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px) -> list:
@@ -501,19 +526,17 @@ def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px
     ``inner_px`` inside the side to ``search_px`` outside."""
     var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length, search_px,
                                             n_seg, inner_px)
-    hits = [(c, _crossing(var[:, j], t, search_px)) for j, c in enumerate(centres)]
+    found, edges = _crossings(var, t, search_px)
     # a bed short of the wall or the end cap: the wall's edge beyond it; the gaps' levels
-    # of the lines inside the edges only
-    floors = np.median(lines.std[lines.t >= search_px / 2], axis=0)
-    rows = np.zeros(lines.t.size, dtype=bool)
-    for _, e in hits:
-        if e is not None:
-            rows |= _inside_band(lines.t, e)
+    # of the lines 1-8 px inside the edges only
+    ends = edges[found]
+    rows = ((lines.t[:, None] < ends - 1.0) & (lines.t[:, None] >= ends - 8.0)).any(axis=1)
     dark = np.full(lines.std.shape, np.nan)
     if rows.any():
         dark[rows] = lines.dark(np.flatnonzero(rows))
-    return [(c, e if (w := _wall_edge(lines, dark, j, e, floors[j])) is None else w)
-            for j, (c, e) in enumerate(hits) if e is not None]
+    wall_found, walls = _wall_edges(lines, dark, found, edges, search_px)
+    offsets = np.where(wall_found, walls, edges)
+    return [(float(centres[j]), float(offsets[j])) for j in np.flatnonzero(found)]
 
 
 def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
@@ -546,7 +569,7 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         cs, es = np.array([h[0] for h in hits]), np.array([h[1] for h in hits])
         # segments agree to a pixel or two; when they split (texture leaking onto a wall from
         # compression or demosaicing artefacts), keep the largest group, the innermost on a tie
-        support = np.array([np.sum(np.abs(es - e) <= 2.0) for e in es])
+        support = (np.abs(es[:, None] - es) <= 2.0).sum(axis=1)
         best = np.flatnonzero(support == support.max())
         centre_e = es[best[np.argmin(es[best])]]
         keep = np.abs(es - centre_e) <= 2.0

@@ -74,11 +74,12 @@ def test_compiled_edge_crossing_is_the_numpy_one():
     # side profiles like the tube finder's: textured inside (t < 0), a blended edge, a
     # smooth wall; plus profiles with no edge (texture everywhere, or none): same edge to
     # the bit, or None in both
-    from rockrotate.tube import _crossing, _crossing_py
+    from rockrotate.tube import _crossing, _crossing_py, _crossings
 
     rng = np.random.default_rng(11)
     t = np.arange(-28.0, 28.0 + 0.125, 0.25)
     checked = 0
+    profiles = []
     for n in range(200):
         edge = rng.uniform(-6.0, 6.0)
         width = rng.uniform(0.3, 3.0)
@@ -94,7 +95,14 @@ def test_compiled_edge_crossing_is_the_numpy_one():
             want, got = _crossing_py(p, sub, 28.0), _crossing(p, sub, 28.0)
             assert got == want
             checked += want is not None
+        profiles.append(profile)
     assert checked > 300
+    # all of a side's segments in one call (columns): the same edges
+    columns = np.stack(profiles, axis=1)
+    found, edges = _crossings(columns, t, 28.0)
+    for j, profile in enumerate(profiles):
+        want = _crossing(profile, t, 28.0)
+        assert (want is not None) == found[j] and (want is None or edges[j] == want)
 
 
 def test_segment_levels_mean_and_dark_level():
@@ -153,3 +161,95 @@ def test_strided_grey_is_the_numpy_grey_of_the_strided_view(dtype, step):
     got = _strided_grey(rgb, step)
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, want)
+
+
+def test_coarse_quantiles_are_numpys_to_the_bit():
+    # the coarse pass's texture levels (percentile of all, quantile inside the region,
+    # median outside) from kernels.rank_pair: NumPy's values, ties and zeros included, on
+    # strided views as the coarse pass has them
+    from rockrotate.tube import _median, _quantile
+
+    rng = np.random.default_rng(8)
+    for n in range(300):
+        h, w = rng.integers(1, 70, 2)
+        values = [rng.random((h, w)) * 100, rng.integers(0, 5, (h, w)),
+                  np.where(rng.random((h, w)) < 0.7, 0, rng.random((h, w)) * 50),
+                  rng.standard_exponential((h, w)) * 10][n % 4].astype(np.float32)
+        full = np.zeros((2 * h, 2 * w), np.float32)
+        full[::2, ::2] = values
+        thin = full[::2, ::2]
+        mask = rng.random((h, w)) < rng.uniform(0.05, 0.95)
+        n_in = int(mask.sum())
+        assert _quantile(thin, 99.5 / 100, thin.size) == float(np.percentile(thin, 99.5))
+        assert _quantile(thin, 0.0, thin.size) == float(np.min(thin))
+        if n_in:
+            assert _quantile(thin, 0.75, n_in, mask, True) == float(np.quantile(thin[mask], 0.75))
+        if n_in < mask.size:
+            assert _median(thin, mask.size - n_in, mask, False) == float(np.median(thin[~mask]))
+
+
+def test_texture_kernels_are_the_numpy_expressions():
+    import cv2
+
+    from rockrotate.kernels import texture_levels, texture_std
+
+    rng = np.random.default_rng(9)
+    small = (rng.random((90, 130)) * 255).astype(np.float32)
+    small[:, :60] = 17.0    # untextured: mean2 - mean**2 rounds to 0 or just below
+    mean = cv2.boxFilter(small, -1, (5, 5), borderType=cv2.BORDER_REFLECT)
+    mean2 = cv2.boxFilter(small * small, -1, (5, 5), borderType=cv2.BORDER_REFLECT)
+    want = np.sqrt(np.maximum(mean2 - mean * mean, 0.0))
+    std = np.empty_like(mean)
+    texture_std(mean, mean2, std)
+    np.testing.assert_array_equal(std.view(np.uint32), want.view(np.uint32))
+    for scale in (255.0 / float(want.max()), 3.3):
+        levels = np.empty(std.shape, np.uint8)
+        texture_levels(std, scale, levels)
+        np.testing.assert_array_equal(levels, np.clip(want * scale, 0, 255).astype(np.uint8))
+
+
+def test_line_maps_and_column_interpolation_are_numpys():
+    # the side profiles' remap maps (np.add.outer of float32 offsets) and the first pass's
+    # interpolation onto every line (np.interp per segment): the same values to the bit
+    from rockrotate.kernels import interp_columns, line_maps
+
+    rng = np.random.default_rng(10)
+    t, s = rng.normal(0, 50, 37), rng.uniform(0, 4000, 61)
+    start, direction = rng.uniform(-5, 3000, 2), np.array([0.8, -0.6])
+    normal = np.array([0.6, 0.8])
+    maps = np.empty((2, 37, 61), np.float32)
+    line_maps(t, s, *start, *direction, *normal, maps[0], maps[1])
+    for c in range(2):
+        want = np.add.outer((t * normal[c]).astype(np.float32),
+                            (start[c] - 0.5 + s * direction[c]).astype(np.float32))
+        np.testing.assert_array_equal(maps[c], want)
+    t = np.arange(-80.0, 40.25 + 0.125, 0.25)     # the last line off the every-4th grid
+    nodes = np.r_[np.arange(0, t.size, 4), t.size - 1]
+    values = rng.standard_exponential((nodes.size, 8)) * 20
+    values[1::2, 3] = values[0:-1:2, 3]   # flat runs
+    out = np.empty((t.size, 8))
+    interp_columns(t, t[nodes], values, out)
+    for j in range(8):
+        np.testing.assert_array_equal(out[:, j], np.interp(t, t[nodes], values[:, j]))
+
+
+def test_segment_std_integer_sums_are_the_float_walk():
+    # integer samples are summed as int64 (exact, as the float64 walk is below 2**53) and
+    # their grey thirds looked up: the same bits as the float walk (float32 samples of the
+    # same uint8 values; the general channel loop, padded with a constant fourth channel,
+    # for uint16)
+    from rockrotate.kernels import segment_std
+
+    rng = np.random.default_rng(12)
+    vals = rng.integers(0, 256, (6, 90, 3)).astype(np.uint8)
+    std, grey = np.empty((6, 3)), np.empty((6, 3))
+    segment_std(vals, 3, std, grey)
+    walked = np.empty((6, 3)), np.empty((6, 3))
+    segment_std(vals.astype(np.float32), 3, *walked)
+    np.testing.assert_array_equal(std, walked[0])
+    np.testing.assert_array_equal(grey, walked[1])
+    deep = rng.integers(0, 65536, (6, 90, 3)).astype(np.uint16)
+    segment_std(deep, 3, std, np.empty((0, 0)))
+    padded = np.concatenate([deep, np.full((6, 90, 1), 7, np.uint16)], axis=2)
+    segment_std(padded, 3, walked[0], np.empty((0, 0)))
+    np.testing.assert_array_equal(std, walked[0])
