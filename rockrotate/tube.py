@@ -171,6 +171,7 @@ _TAIL_FRACTION = 0.1      # ... or below this fraction of the interior's texture
 _INNER_SEARCH = 2.0       # profiles reach this many search_px inside a side [-]
 _DEEP_REACH = 1.0         # ... or, where no bed edge lies within that reach, this fraction of
                           # the coarse region's extent across the side [-]
+_MIN_WALL_SEGMENTS = 2    # a wall beyond the bed in this many segments is the side [-]
 _DARK_QUANTILE = 0.1      # a bed line's gap brightness: this quantile of its grey [-]
 _WALL_STEP = 40.0         # a tube wall's edge: a brightness step of at least this [grey levels]
 _GAP_MATCH = 40.0         # an empty band looks like the gaps: within this of their level [grey]
@@ -521,9 +522,9 @@ def _wall_edges(lines: _Lines, dark: NDArray, found, edges, search_px):
 
 
 def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px) -> list:
-    """One side's (segment centre, edge offset) [px] of the segments that find an edge (the
-    texture's end, or the wall's edge beyond a bed that stops short of it), searched from
-    ``inner_px`` inside the side to ``search_px`` outside."""
+    """One side's (segment centre, edge offset [px], whether a wall) of the segments that
+    find an edge (the texture's end, or the wall's edge beyond a bed that stops short of
+    it), searched from ``inner_px`` inside the side to ``search_px`` outside."""
     var, t, centres, lines = _side_profiles(rgb, start, direction, normal, length, search_px,
                                             n_seg, inner_px)
     found, edges = _crossings(var, t, search_px)
@@ -536,7 +537,8 @@ def _side_hits(rgb, start, direction, normal, length, n_seg, search_px, inner_px
         dark[rows] = lines.dark(np.flatnonzero(rows))
     wall_found, walls = _wall_edges(lines, dark, found, edges, search_px)
     offsets = np.where(wall_found, walls, edges)
-    return [(float(centres[j]), float(offsets[j])) for j in np.flatnonzero(found)]
+    return [(float(centres[j]), float(offsets[j]), bool(wall_found[j]))
+            for j in np.flatnonzero(found)]
 
 
 def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
@@ -561,16 +563,24 @@ def _refine(rgb, coarse: TubeGeometry, *, search_px: float) -> TubeGeometry:
         # band wider than the usual reach: where no edge is found, or one so deep that the
         # wall rule cannot read the 8 px inside it, search again from deep inside
         deep = _DEEP_REACH * (big_h if key in ("top", "bottom") else big_l)
-        if deep > inner and (not hits or any(e < -inner + 9.0 for _, e in hits)):
+        if deep > inner and (not hits or any(e < -inner + 9.0 for _, e, _ in hits)):
             hits = _side_hits(rgb, start, direction, normal, length, n_seg, search_px, deep)
         if not hits:
             offsets[key] = (0.0, length / 2.0)
             continue
         cs, es = np.array([h[0] for h in hits]), np.array([h[1] for h in hits])
+        walls = np.array([h[2] for h in hits])
         # segments agree to a pixel or two; when they split (texture leaking onto a wall from
-        # compression or demosaicing artefacts), keep the largest group, the innermost on a tie
-        support = (np.abs(es[:, None] - es) <= 2.0).sum(axis=1)
-        best = np.flatnonzero(support == support.max())
+        # compression or demosaicing artefacts), keep the largest group, the innermost on a
+        # tie - but a wall that _MIN_WALL_SEGMENTS segments find beyond the bed outranks the
+        # bed's surface however many segments end there (a bumpy surface ends the texture
+        # at different depths; beads poking into the band hide the wall from some segments)
+        near = np.abs(es[:, None] - es) <= 2.0
+        support = near.sum(axis=1)
+        pool = walls & ((near & walls).sum(axis=1) >= _MIN_WALL_SEGMENTS)
+        if not pool.any():
+            pool = np.ones(es.size, dtype=bool)
+        best = np.flatnonzero(pool & (support == support[pool].max()))
         centre_e = es[best[np.argmin(es[best])]]
         keep = np.abs(es - centre_e) <= 2.0
         cs, es = cs[keep], es[keep]

@@ -8,9 +8,12 @@ band's height, or the grid's cells would not be the tube's.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from rockrotate.io.images import read_image
 from rockrotate.tube import find_tube
 from twin.experiments import wall_layer
 from twin.render import Camera, render
@@ -60,3 +63,18 @@ def test_a_short_pile_against_one_end_cap_is_found(seed):
                        (m, m + SIDE * 1e3 * PX_PER_MM), atol=1.0)
     assert np.allclose((corners[:, 0].min(), corners[:, 0].max()),
                        (m, m + LENGTH * 1e3 * PX_PER_MM), atol=1.0)
+
+
+def test_a_wall_seen_by_a_few_segments_outranks_a_bumpy_bed_surface():
+    """A periodic-rung photograph (2/5 mm, 46 cm, seed 3, control/right step 0, twin at 5
+    px/mm): a 7 px empty band above a bumpy bed. Beads poking into the band hide the wall
+    from 5 of the top side's 8 segments, which end at the bed's surface; the other 3 find the
+    wall beyond the band. The largest group was the surface (top 6.6 px low: 10 cells of the
+    top row counted as useful, I_s 0.062 off); the wall is the side."""
+    path = (Path(__file__).parents[1] / "data" / "photographs"
+            / "periodic_2-5mm_46cm_control_right_000.jpg")
+    corners = find_tube(read_image(path)).corners_xy
+    camera = Camera(px_per_mm=PX_PER_MM)
+    m = camera.margin_px
+    found_y = (corners[:, 1].min(), corners[:, 1].max())
+    assert np.allclose(found_y, (m, m + SIDE * 1e3 * PX_PER_MM), atol=0.5), found_y
