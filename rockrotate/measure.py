@@ -36,6 +36,9 @@ SIZE_WIDEN = 4           # this many times wider if no colour shows 5 whole face
 PITCH_PER_RADIUS = 2.0   # the counting lattice's pitch is at most the small beads' radius / 2
 MIN_CELL_POINTS = 12_000  # and leaves a cell at least this many lattice points [-]
 MAX_PITCH = 4            # coarsest counting lattice [px]
+AHEAD_MAX_POINTS = 1_200_000  # a count run ahead on one worker beside the size check has at
+                              # most this many lattice points (the camera frame's 1.0 M at
+                              # pitch 3, ~5 ms); a larger one waits for both cores after it
 # the axes of every colour table (segment.lookup_table): (u_lo, u bins per unit, w_lo, w bins
 # per unit); they fix the packed per-value tables, so a count can start before the model
 LUT_AXES = (U_LO, N_U / (U_HI - U_LO), W_LO, N_W / (W_HI - W_LO))
@@ -625,8 +628,9 @@ def measure_image(image, *, grid=(4, 20), roi=None, colors=None,
     # worker thread, kept when the check agrees; the part that needs no colour model (the
     # lattice's pixels) already during the fit
     ahead_pitch = count_pitch(PITCH_PER_RADIUS * MAX_PITCH, cell_area)
+    ahead_points = prep.tube.height_px * prep.tube.length_px / ahead_pitch ** 2
     may_count_ahead = (calibration is None and colors is None and count_pitch_px is None
-                       and not return_labels)
+                       and not return_labels and ahead_points <= AHEAD_MAX_POINTS)
     sums = None
     if may_count_ahead and ahead_pitch > 1:
         sums = POOL.submit(lattice_sums, prep.rgb, prep.tube, ahead_pitch, prep.order)

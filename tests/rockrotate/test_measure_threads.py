@@ -82,10 +82,16 @@ def test_count_from_the_lattice_sums_equals_the_kernel(paint, case, pitch):
     assert (clipped > 0) == (case == "specular_strong")
 
 
-@pytest.mark.parametrize("grid, ahead_pitch", [((1, 4), 3), ((1, 2), 4)])
-def test_count_ahead_is_kept_only_at_the_checked_pitch(paint, monkeypatch, grid, ahead_pitch):
+@pytest.mark.parametrize("grid, ahead_pitch, max_points", [((1, 4), 3, None), ((1, 2), 4, None),
+                                                        ((1, 4), 3, 60_000)])
+def test_count_ahead_is_kept_only_at_the_checked_pitch(paint, monkeypatch, grid, ahead_pitch,
+                                                       max_points):
     # 1600 x 400 px, small beads of 7 px radius: the check's pitch is 3; cells of 160,000 px
-    # allow pitch 3 (the count ahead is kept), of 320,000 px pitch 4 (it is not: recounted)
+    # allow pitch 3 (the count ahead is kept), of 320,000 px pitch 4 (it is not: recounted);
+    # a lattice of more than AHEAD_MAX_POINTS (71,000 points at pitch 3 against 60,000) is
+    # not counted ahead on one worker but after the check on both cores
+    if max_points is not None:
+        monkeypatch.setattr(measure, "AHEAD_MAX_POINTS", max_points)
     image = paint(seed=5, pattern="partial", length_px=1600, height_px=400).image
     fixed = measure_image(image, grid=grid, count_pitch_px=3)
     calls = []
@@ -99,7 +105,8 @@ def test_count_ahead_is_kept_only_at_the_checked_pitch(paint, monkeypatch, grid,
     monkeypatch.setattr(measure, "classify_tube_frame", spy)
     auto = measure_image(image, grid=grid)
     assert auto.count_pitch == 3
-    want_calls = [(True, 3)] if ahead_pitch == 3 else [(True, 4), (False, 3)]
+    want_calls = ([(False, 3)] if max_points is not None else
+                  [(True, 3)] if ahead_pitch == 3 else [(True, 4), (False, 3)])
     assert calls == want_calls
     np.testing.assert_array_equal(auto.count_a, fixed.count_a)
     np.testing.assert_array_equal(auto.count_b, fixed.count_b)
