@@ -925,14 +925,15 @@ def _integer_samples_jit(vals):
 
 
 @njit(**JIT)
-def _integer_sums(row, lo, hi):
-    """Sums and sums of squares of the three channels of integer samples ``row[lo:hi]``
-    (int64, exact) as float64: (r, r^2, g, g^2, b, b^2)."""
-    r1 = r2 = g1 = g2 = b1 = b2 = 0
+def _channel_sums(row, lo, hi, zero):
+    """Sums and sums of squares of the three channels of the samples ``row[lo:hi]``, in
+    ``zero``'s type (``np.int64(0)``: exact for integer samples; ``0.0``: float64, in
+    position order), as float64: (r, r^2, g, g^2, b, b^2)."""
+    r1 = r2 = g1 = g2 = b1 = b2 = zero
     for k in range(lo, hi):
-        v0 = np.int64(row[k, 0])
-        v1 = np.int64(row[k, 1])
-        v2 = np.int64(row[k, 2])
+        v0 = row[k, 0] + zero
+        v1 = row[k, 1] + zero
+        v2 = row[k, 2] + zero
         r1 += v0
         r2 += v0 * v0
         g1 += v1
@@ -993,19 +994,9 @@ def segment_std(vals, n_seg, out, grey):
             row = vals[a]
             for g in range(n_seg):
                 if exact:
-                    r1, r2, g1, g2, b1, b2 = _integer_sums(row, g * m, (g + 1) * m)
+                    r1, r2, g1, g2, b1, b2 = _channel_sums(row, g * m, (g + 1) * m, np.int64(0))
                 else:
-                    r1 = r2 = g1 = g2 = b1 = b2 = 0.0
-                    for k in range(g * m, (g + 1) * m):
-                        v0 = float(row[k, 0])
-                        v1 = float(row[k, 1])
-                        v2 = float(row[k, 2])
-                        r1 += v0
-                        r2 += v0 * v0
-                        g1 += v1
-                        g2 += v1 * v1
-                        b1 += v2
-                        b2 += v2 * v2
+                    r1, r2, g1, g2, b1, b2 = _channel_sums(row, g * m, (g + 1) * m, 0.0)
                 if want_grey:
                     grey[a, g] = _mean_grey(row, g * m, (g + 1) * m, exact)
                 total = 0.0
