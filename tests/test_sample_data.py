@@ -94,5 +94,23 @@ def test_readme_twin_command_reproduces_the_sample(tmp_path):
         assert (again / name).read_bytes() == (SAMPLE / name).read_bytes(), name
     pd.testing.assert_frame_equal(pd.read_csv(again / "truth.csv"),
                                   pd.read_csv(SAMPLE / "truth.csv"))
-    for name in ("experiment.toml", "twin.toml", "verdict.json"):
+    for name in ("experiment.toml", "twin.toml"):
         assert (again / name).read_bytes() == (SAMPLE / name).read_bytes(), name
+    # the verdict's statistics are reductions over the I_s series: NumPy's SIMD sums may
+    # differ in the last bits between NumPy builds (the shipped file's <= 1.3e-15 relative
+    # differences on 2026-12-24, with photographs and truth identical to the byte); its
+    # words, counts and structure exactly, its floats to 1e-12
+    assert _same_json(json.loads((again / "verdict.json").read_text()),
+                      json.loads((SAMPLE / "verdict.json").read_text()))
+
+
+def _same_json(a, b, rel: float = 1e-12) -> bool:
+    """JSON values equal, floats within ``rel`` (relative)."""
+    if isinstance(a, float) or isinstance(b, float):
+        return (isinstance(a, (int, float)) and isinstance(b, (int, float))
+                and abs(a - b) <= rel * max(abs(a), abs(b), 1e-300))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_json(a[k], b[k], rel) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_json(x, y, rel) for x, y in zip(a, b))
+    return type(a) is type(b) and a == b
