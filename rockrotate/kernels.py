@@ -725,7 +725,7 @@ def count_lattice(img, sums, packed, frame, poly, lut, offsets, row_cell, col_ce
 
 @njit(**JIT)
 def profile_crossing(profile, t, search_px, window, drop_fraction, tail_fraction):
-    """``tube._crossing`` compiled: ``(True, edge offset [px])``, or ``(False, 0.0)`` when the
+    """``tube._crossing_py`` compiled: ``(True, edge offset [px])``, or ``(False, 0.0)`` when the
     profile holds no texture edge (same arithmetic, same result to the bit)."""
     n = t.size
     n_far = 0
@@ -1158,7 +1158,7 @@ def wall_edges(t, std, mean, dark, found, edge, far, gap_match, wall_step, band_
             if t[k] >= far:
                 column[m] = std[k, j]
                 m += 1
-        floor = np.median(column[:m])     # the surroundings' texture (tube._crossing's)
+        floor = np.median(column[:m])     # the surroundings' texture (tube._crossing_py's)
         faint = max(floor + max(3.0, 0.5 * floor), band_texture * top)
         for k in range(first, n):
             if t[k - 1] > e + 0.5 and abs(mean[k - 1, j] - gaps) <= gap_match and \

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RockrotateError
-from .kernels import (interp_columns, line_maps, profile_crossing, profile_crossings,
+from .kernels import (interp_columns, line_maps, profile_crossings,
                       rank_pair, segment_levels, segment_std, strided_grey, texture_levels,
                       texture_std, wall_edges)
 
@@ -437,23 +437,17 @@ def _line_std(rgb, start_xy, direction, normal, s, t, n_seg, per_seg, levels=Fal
     return _Lines(t=t, std=var, mean=mean, samples=vals, unit=unit)
 
 
-def _crossing(profile, t, search_px):
-    """Offset where the interior's texture ends, walking outwards from deep inside.
+def _crossings(profiles, t, search_px):
+    """Offset where the interior's texture ends, walking outwards from deep inside, for each
+    column of ``profiles`` (n_t, n_seg): found (n_seg,) bool and the edges (n_seg,) [px] (0
+    where not found).
 
-    ``profile`` is the standard deviation along lines parallel to the side [grey levels] at
+    A profile is the standard deviation along lines parallel to the side [grey levels] at
     offsets ``t`` [px] (> 0 outside). The walk starts at the most textured line inside and
     stops at the first line as smooth as the surroundings (``floor`` plus a margin); the edge
     is where the profile crosses halfway between the floor and the texture just inside.
-    Compiled: ``kernels.profile_crossing`` (:func:`_crossing_py` is this in NumPy).
+    Compiled: ``kernels.profile_crossings`` (:func:`_crossing_py` is one column in NumPy).
     """
-    found, edge = profile_crossing(profile, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP,
-                                   _TAIL_FRACTION)
-    return float(edge) if found else None
-
-
-def _crossings(profiles, t, search_px):
-    """:func:`_crossing` of each column of ``profiles`` (n_t, n_seg), in one call: found
-    (n_seg,) bool and the edges (n_seg,) [px] (0 where not found)."""
     found = np.empty(profiles.shape[1], dtype=bool)
     edges = np.empty(profiles.shape[1])
     profile_crossings(profiles, t, float(search_px), _EDGE_WINDOW, _EDGE_DROP, _TAIL_FRACTION,
@@ -462,7 +456,8 @@ def _crossings(profiles, t, search_px):
 
 
 def _crossing_py(profile, t, search_px):
-    """:func:`_crossing` in NumPy (the reference of its compiled version)."""
+    """One profile's :func:`_crossings` in NumPy (the reference of its compiled version):
+    the edge [px], or None."""
     floor = float(np.median(profile[t >= search_px / 2]))
     threshold = floor + max(3.0, 0.5 * floor)
     inside = np.flatnonzero(t < 0)
@@ -508,7 +503,7 @@ def _wall_edges(lines: _Lines, dark: NDArray, found, edges, search_px):
     blurred tail before that may look like anything) stay within ``_GAP_MATCH`` of the gaps'
     level (the darkest of the dark levels of the bed's lines 1-8 px inside the edge) and at
     most faintly textured (``_BAND_TEXTURE`` of the bed's texture there, or as smooth as
-    :func:`_crossing` finds the surroundings: the lines beyond ``search_px`` / 2), until the
+    :func:`_crossings` finds the surroundings: the lines beyond ``search_px`` / 2), until the
     mean steps by at least ``_WALL_STEP`` from a line at the gaps' level 0.5 px or more
     beyond the edge: the wall's edge is where the mean crosses halfway. ``found``,
     ``edges``: each segment's texture end [px]; ``dark``: the lines' dark levels

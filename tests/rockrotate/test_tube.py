@@ -74,7 +74,11 @@ def test_compiled_edge_crossing_is_the_numpy_one():
     # side profiles like the tube finder's: textured inside (t < 0), a blended edge, a
     # smooth wall; plus profiles with no edge (texture everywhere, or none): same edge to
     # the bit, or None in both
-    from rockrotate.tube import _crossing, _crossing_py, _crossings
+    from rockrotate.tube import _crossing_py, _crossings
+
+    def crossing(profile, t, search_px):
+        found, edges = _crossings(profile[:, None], t, search_px)
+        return float(edges[0]) if found[0] else None
 
     rng = np.random.default_rng(11)
     t = np.arange(-28.0, 28.0 + 0.125, 0.25)
@@ -92,7 +96,7 @@ def test_compiled_edge_crossing_is_the_numpy_one():
             profile = rng.uniform(0.0, 1.0, t.size)  # no texture
         for sub in (t, t[::4]):
             p = profile if sub is t else profile[::4]
-            want, got = _crossing_py(p, sub, 28.0), _crossing(p, sub, 28.0)
+            want, got = _crossing_py(p, sub, 28.0), crossing(p, sub, 28.0)
             assert got == want
             checked += want is not None
         profiles.append(profile)
@@ -101,7 +105,7 @@ def test_compiled_edge_crossing_is_the_numpy_one():
     columns = np.stack(profiles, axis=1)
     found, edges = _crossings(columns, t, 28.0)
     for j, profile in enumerate(profiles):
-        want = _crossing(profile, t, 28.0)
+        want = _crossing_py(profile, t, 28.0)
         assert (want is not None) == found[j] and (want is None or edges[j] == want)
 
 
