@@ -1242,12 +1242,12 @@ def _density_valley(values, lo, hi, step=0.02) -> float | None:
     noise; the classification table cannot resolve finer), over a range widened by three of
     them so the ends are smoothed alike.
     """
+    from .gmm import lowest_bin
+
     if np.count_nonzero(values >= lo) < 50:
         return None
     pad = 3.0 * VALLEY_SMOOTH
     edges = np.arange(lo - pad, hi + pad + step, step)
-    from .gmm import lowest_bin
-
     hist = _histogram(values, None, edges[0], step, edges.size - 1)
     smooth = np.convolve(hist, _valley_kernel(step), mode="same")
     j = lowest_bin(smooth, edges, lo, hi)   # ties: the brightest
