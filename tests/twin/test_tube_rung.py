@@ -95,6 +95,24 @@ def test_rockrotate_analyze_finds_the_tube_and_reads_the_fill(tiny_run):
     assert result.fill["mixed_level"] == pytest.approx(verdict["mixed_level"], abs=0.02)
 
 
+def test_the_dem_closed_loop_script_measures_a_tube_run_where_it_lies(tiny_run, tmp_path,
+                                                                      benchmark_script):
+    # benchmarks/dem_closed_loop.py: a tube run is found as such, measured as photographed
+    # (its folder left unchanged, the analysis written under OUT) and compared per photograph.
+    script = benchmark_script("dem_closed_loop")
+    exp, verdict = tiny_run
+    assert script.rung_of(exp) == "tube" and script.rung_of(tmp_path) is None
+    assert script.runs_of([exp, tmp_path]) == [exp]
+    before = _files(exp)
+    summary, table = script.check_run(exp, tmp_path / "out", workers=1)
+    assert _files(exp) == before
+    assert (summary["rung"], summary["photographs"], summary["measured"]) == ("tube", 2, 2)
+    assert len(table) == 2 and summary["max_abs_dIs"] <= 0.02, table
+    assert summary["fill_true"] == pytest.approx(verdict["mixed_level"], abs=1e-12)
+    assert summary["verdict"] == summary["truth_verdict"]
+    assert (tmp_path / "out" / f"{exp.parent.parent.name}_{exp.name}-analysis").is_dir()
+
+
 def test_resume_after_a_kill_gives_identical_files(tiny_run, tmp_path):
     exp, _ = tiny_run
     before = _files(exp)

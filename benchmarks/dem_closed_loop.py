@@ -1,16 +1,17 @@
-"""Closed loop on the periodic rung: finished DEM runs photographed again, then measured.
+"""Closed loop on the DEM rungs: finished periodic and tube runs measured against their truth.
 
-    python benchmarks/periodic_closed_loop.py DIR [DIR ...] --out OUT [--workers N]
+    python benchmarks/dem_closed_loop.py DIR [DIR ...] --out OUT [--workers N]
 
-Each DIR is a finished periodic run (``twin experiment --fidelity periodic``) or a sweep
-folder whose ``runs/*`` are. Every run is photographed again from its checkpoints by the
+Each DIR is a finished DEM run (``twin experiment --fidelity periodic|tube``) or a sweep
+folder whose ``runs/*`` are. A periodic run is photographed again from its checkpoints by the
 current renderer (``twin.periodic.rephotograph``: no re-simulation, the run's camera, the
-same label images), measured by ``rockrotate analyze`` (``analyze_experiment``, with the
-photographed fill as the mixed level) and compared per photograph with its exact I_s
+same label images); a tube run is measured as it was photographed (the tube rung has no
+rephotograph yet). Each is measured by ``rockrotate analyze`` (``analyze_experiment``, with
+the photographed fill as the mixed level) and compared per photograph with its exact I_s
 (``closed_loop.compare``); the truth verdict uses the fill's exact I_s as the mixed level.
 Issue 5: every photograph within 0.02, the verdicts the truth series gives. Prints one row
-per run and writes ``OUT/periodic_closed_loop.csv`` (one row per photograph) and
-``OUT/periodic_closed_loop_runs.csv``. Runs already photographed under OUT are reused.
+per run and writes ``OUT/dem_closed_loop.csv`` (one row per photograph) and
+``OUT/dem_closed_loop_runs.csv``. Runs already photographed under OUT are reused.
 """
 from __future__ import annotations
 
@@ -27,18 +28,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from closed_loop import TOLERANCE, compare  # noqa: E402
 
 
+RUNG_TABLES = ("[periodic_rung]", "[tube_rung]")
+
+
+def rung_of(run: Path) -> str | None:
+    """``"periodic"`` or ``"tube"`` from a finished run's twin.toml; None for other folders."""
+    toml = run / "twin.toml"
+    text = toml.read_text(encoding="utf-8") if toml.is_file() else ""
+    return next((table[1:-6] for table in RUNG_TABLES if table in text), None)
+
+
 def runs_of(paths) -> list[Path]:
-    """Finished periodic runs: each path itself, or its ``runs/*``."""
+    """Finished DEM runs: each path itself, or its ``runs/*``."""
     found = []
     for path in map(Path, paths):
         candidates = [path] if (path / "checkpoints").is_dir() else sorted(path.glob("runs/*"))
-        found += [run for run in candidates if (run / "twin.toml").is_file()
-                  and "[periodic_rung]" in (run / "twin.toml").read_text(encoding="utf-8")]
+        found += [run for run in candidates if rung_of(run) is not None]
     return found
 
 
 def check_run(run: Path, out: Path, *, workers: int | None) -> tuple[dict, pd.DataFrame]:
-    """Photograph one run again, analyse it and compare; (summary, per-photograph table)."""
+    """Photograph one run again (periodic), analyse it and compare; (summary, per-photograph
+    table)."""
     import cv2
     from rockrotate.config import AnalysisConfig, VerdictRules
     from rockrotate.grid import cell_counts
@@ -46,7 +57,8 @@ def check_run(run: Path, out: Path, *, workers: int | None) -> tuple[dict, pd.Da
     from rockrotate.pipeline import analyze_experiment
     from twin.periodic import rephotograph
 
-    folder = out / f"{run.parent.parent.name}_{run.name}"
+    tube_rung = rung_of(run) == "tube"
+    folder = run if tube_rung else out / f"{run.parent.parent.name}_{run.name}"
     start = time.perf_counter()
     if not (folder / "truth.csv").is_file():
         rephotograph(run, folder)
@@ -54,14 +66,14 @@ def check_run(run: Path, out: Path, *, workers: int | None) -> tuple[dict, pd.Da
     start = time.perf_counter()
     options = {"progress": False} if workers is None else {"progress": False, "workers": workers}
     result = analyze_experiment(folder, AnalysisConfig(**options),
-                                out=out / f"{folder.name}-analysis")
+                                out=out / f"{run.parent.parent.name}_{run.name}-analysis")
     analysed = time.perf_counter() - start
     fill = cv2.imread(str(folder / "truth" / "labels" / "fill" / "fill.png"),
                       cv2.IMREAD_UNCHANGED)
     level = float(intensity_of_segregation(*cell_counts(fill, (4, 20))))
     summary, table = compare(folder, result, truth_rules=VerdictRules(mixed_level=level))
     tube = result.experiment
-    summary = {"run": folder.name, "pair_mm": f"{tube.small * 1e3:g}/{tube.large * 1e3:g}",
+    summary = {"run": folder.name, "rung": rung_of(run), "pair_mm": f"{tube.small * 1e3:g}/{tube.large * 1e3:g}",
                "length_cm": round(tube.length * 1e2, 6), **summary, "fill_true": level,
                "fill_measured": (result.fill or {}).get("mixed_level"),
                "photograph_s": photographed, "analyze_s": analysed}
@@ -72,7 +84,7 @@ def main(argv=None) -> int:
     from rockrotate.io.write import write_csv
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("dirs", nargs="+", help="periodic runs or sweep folders")
+    parser.add_argument("dirs", nargs="+", help="periodic or tube runs, or sweep folders")
     parser.add_argument("--out", required=True, help="folder for the new photographs")
     parser.add_argument("--workers", type=int, default=None,
                         help="analysis worker processes (default: all cores)")
@@ -80,11 +92,11 @@ def main(argv=None) -> int:
     out = Path(args.out)
     runs = runs_of(args.dirs)
     if not runs:
-        print(f"no finished periodic run under {' '.join(args.dirs)}", file=sys.stderr)
+        print(f"no finished periodic or tube run under {' '.join(args.dirs)}", file=sys.stderr)
         return 2
     load = os.getloadavg()[0]
     rows, tables = [], []
-    print(f"  {'run':34s} {'pair':>5s} {'L cm':>5s} {'photos':>6s} {'max|dI_s|':>9s} "
+    print(f"  {'run':34s} {'rung':>8s} {'pair':>5s} {'L cm':>5s} {'photos':>6s} {'max|dI_s|':>9s} "
           f"{'mean|dI_s|':>10s} {'fill dI_s':>9s} {'verdict':>12s} {'truth':>12s}")
     for run in runs:
         summary, table = check_run(run, out, workers=args.workers)
@@ -92,12 +104,12 @@ def main(argv=None) -> int:
         tables.append(table)
         fill_d = (summary["fill_measured"] - summary["fill_true"]
                   if summary["fill_measured"] is not None else float("nan"))
-        print(f"  {summary['run']:34s} {summary['pair_mm']:>5s} {summary['length_cm']:5g} "
+        print(f"  {summary['run']:34s} {summary['rung']:>8s} {summary['pair_mm']:>5s} {summary['length_cm']:5g} "
               f"{summary['measured']:3d}/{summary['photographs']:<2d} "
               f"{summary['max_abs_dIs']:9.4f} {summary['mean_abs_dIs']:10.4f} {fill_d:9.4f} "
               f"{summary['verdict']:>12s} {summary['truth_verdict']:>12s}", flush=True)
-    write_csv(out / "periodic_closed_loop.csv", pd.concat(tables, ignore_index=True))
-    write_csv(out / "periodic_closed_loop_runs.csv", pd.DataFrame(rows))
+    write_csv(out / "dem_closed_loop.csv", pd.concat(tables, ignore_index=True))
+    write_csv(out / "dem_closed_loop_runs.csv", pd.DataFrame(rows))
     within = sum(r["max_abs_dIs"] <= TOLERANCE for r in rows)
     agree = sum(r["verdict"] == r["truth_verdict"] for r in rows)
     worst = max(r["max_abs_dIs"] for r in rows)
