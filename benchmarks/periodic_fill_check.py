@@ -33,7 +33,7 @@ def fill_levels(twin_toml: dict, cache: dict) -> tuple[float, float]:
     """(photograph I_s, bed-profile I_s) of the run's settled fill before its first leg [-]."""
     from rockrotate.grid import cell_counts
     from rockrotate.mixing import intensity_of_segregation
-    from twin.experiments import _profiles
+    from twin.experiments import concentration_profiles
     from twin.periodic import PeriodicConfig, build_slice, tile
     from twin.protocol import FACING_WALL_UNTURNED
     from twin.render import Camera, render
@@ -57,8 +57,8 @@ def fill_levels(twin_toml: dict, cache: dict) -> tuple[float, float]:
     photo = render(x, r, s, length=length, side=side, facing_wall=FACING_WALL_UNTURNED,
                    camera=camera, seed=camera.seed * 100003)
     photo_level = float(intensity_of_segregation(*cell_counts(photo.labels, (4, 20))))
-    _, bulk = _profiles(photo.labels, x, r, s, side=side, facing_wall=FACING_WALL_UNTURNED,
-                        rows=4)
+    _, bulk = concentration_profiles(photo.labels, x, r, s, side=side,
+                                     facing_wall=FACING_WALL_UNTURNED, rows=4)
     bed_level = float(profile_intensity(pd.DataFrame([{f"bulk_c_r{i}": v
                                                         for i, v in enumerate(bulk)}]))[0])
     return photo_level, bed_level

@@ -53,7 +53,7 @@ def _timed(fn, repeats: int) -> dict:
 
 def wall_scene(length: float, side: float, *, seed: int):
     """Wall layer of 3/5 mm beads (1:1 by wall area) and a shadowed layer behind it."""
-    from twin.experiments import wall_layer
+    from twin.packing import wall_layer
     from twin.units import MM
 
     rng = np.random.default_rng(seed)

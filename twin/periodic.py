@@ -545,7 +545,8 @@ def rephotograph(run, out, *, camera=None) -> Path:
     import cv2
     from rockrotate.io.write import write_csv, write_text
 
-    from .experiments import ExperimentSpec, FolderWriter, _profiles, experiment_toml
+    from .experiments import (ExperimentSpec, FolderWriter, concentration_profiles,
+                              experiment_toml)
     from .protocol import TRIALS
     from .units import CM, MM
 
@@ -579,8 +580,9 @@ def rephotograph(run, out, *, camera=None) -> Path:
                 if labels is not None and not np.array_equal(labels, photo.labels):
                     raise SimulationError(f"{truth}: the re-rendered label image differs "
                                           "(the slice was not rebuilt as the run built it)")
-            wall, _ = _profiles(photo.labels, x, r, s, side=side,
-                                facing_wall=leg["facing_wall"], rows=writer.grid[0])
+            wall, _ = concentration_profiles(photo.labels, x, r, s, side=side,
+                                             facing_wall=leg["facing_wall"],
+                                             rows=writer.grid[0])
             walls[(trial, leg["side"], leg["step"])] = wall
             writer.add(trial, leg["side"], leg["step"], photo)
     table = truth_table(writer, spec, run / "checkpoints")
@@ -611,8 +613,8 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
     from rockrotate.config import VerdictRules
     from rockrotate.io.write import write_bytes, write_json
 
-    from .experiments import (FolderWriter, _profiles, dem_twin_toml, finished_verdict,
-                              write_finished)
+    from .experiments import (FolderWriter, concentration_profiles, dem_twin_toml,
+                              finished_verdict, write_finished)
     from .protocol import TRIALS
     from .render import Camera
     from .units import CM, MM
@@ -647,8 +649,9 @@ def periodic_experiment(spec, out, *, config: PeriodicConfig = PeriodicConfig(),
         def on_leg(leg, result, trial=trial, t_index=t_index):
             photo, (x, r, s) = _photograph(piece, result.positions, leg, t_index, config,
                                            camera, length=length, side=side)
-            wall, bulk = _profiles(photo.labels, x, r, s, side=side,
-                                   facing_wall=leg["facing_wall"], rows=writer.grid[0])
+            wall, bulk = concentration_profiles(photo.labels, x, r, s, side=side,
+                                                facing_wall=leg["facing_wall"],
+                                                rows=writer.grid[0])
             record = {**{f"wall_c_r{i}": v for i, v in enumerate(wall)},
                       **{f"bulk_c_r{i}": v for i, v in enumerate(bulk)},
                       "rock": leg["rock"], "mean_speed": result.mean_speed,

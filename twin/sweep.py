@@ -9,7 +9,7 @@ and skipped on restart. ``DIR/summary.csv`` has the columns ``rockrotate analyze
 At the continuum rung all unfinished runs are simulated together in one vectorised call (Table I
 takes a fraction of a second); classifying each run with rockrotate's verdict rules and writing
 its files is then mapped over local worker processes (``workers``) or a dask.distributed cluster
-(``scheduler``). At the tube rung each run is a :func:`twin.experiments.tube_experiment` (DEM,
+(``scheduler``). At the tube rung each run is a :func:`twin.tube_rung.tube_experiment` (DEM,
 hours for long tubes, resumable), mapped the same way; at the periodic rung each run is a
 :func:`twin.periodic.periodic_experiment` (DEM in a short periodic slice, minutes, resumable).
 """
@@ -139,8 +139,8 @@ def run_sweep(specs, out, *, config=None, tube_config=None, periodic_config=None
     All specs share one fidelity: ``continuum`` (``config``: ContinuumConfig), ``periodic``
     (``periodic_config``: :class:`twin.periodic.PeriodicConfig`; each run is a
     :func:`twin.periodic.periodic_experiment`) or ``tube`` (``tube_config``:
-    :class:`twin.experiments.TubeConfig`; each run is a
-    :func:`twin.experiments.tube_experiment`); DEM runs are mapped over the workers or the
+    :class:`twin.tube_rung.TubeConfig`; each run is a
+    :func:`twin.tube_rung.tube_experiment`); DEM runs are mapped over the workers or the
     cluster.
     Returns the summary table (one row per spec, in order).
     """
@@ -225,7 +225,7 @@ def _check_one_fidelity(fidelities) -> None:
 
 def _tube_run(job) -> dict:
     """One tube-rung run (resumes or skips what is done); returns its summary row."""
-    from .experiments import TubeConfig, tube_experiment
+    from .tube_rung import TubeConfig, tube_experiment
 
     spec_dict, config_dict_, run_dir = job
     spec = ExperimentSpec(**spec_dict)
@@ -246,7 +246,7 @@ def _periodic_run(job) -> dict:
 def _tube_sweep(specs, out: Path, *, tube_config, workers, scheduler, progress):
     from dataclasses import asdict
 
-    from .experiments import TubeConfig
+    from .tube_rung import TubeConfig
 
     tube_config = tube_config or TubeConfig()
     jobs = [(s.to_dict(), asdict(tube_config), str(out / "runs" / s.name)) for s in specs]

@@ -15,7 +15,7 @@ import pytest
 
 from rockrotate.io.images import read_image
 from rockrotate.tube import find_tube
-from twin.experiments import wall_layer
+from twin.packing import wall_layer
 from twin.render import Camera, render
 
 LENGTH, SIDE = 0.05, 0.018          # a 5 cm tube of side 1.8 cm [m]

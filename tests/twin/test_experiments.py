@@ -145,7 +145,7 @@ def test_rockrotate_analyze_recovers_every_photographs_true_is(tmp_path):
 
 
 def test_profiles_per_row_band_from_labels_and_bead_volumes():
-    from twin.experiments import _profiles
+    from twin.experiments import concentration_profiles
 
     labels = np.zeros((8, 10), np.uint8)
     labels[4:6, :4] = 1
@@ -156,8 +156,8 @@ def test_profiles_per_row_band_from_labels_and_bead_volumes():
     positions = np.array([[0.0, 0.0, -0.001], [0.0, 0.0, -0.002], [0.0, 0.0, -0.009]])
     radii = np.array([1.0, 2.0, 1.0]) * 1e-3
     species = np.array([0, 1, 0])
-    wall, bulk = _profiles(labels, positions, radii, species, side=side, facing_wall=-1,
-                           rows=4)
+    wall, bulk = concentration_profiles(labels, positions, radii, species, side=side,
+                                        facing_wall=-1, rows=4)
     assert wall == [None, None, 0.4, 0.0]
     assert bulk[0] is None and bulk[1] is None
     assert bulk[2] == pytest.approx(1 / 9, rel=1e-12)  # small 1 mm^3 of 1 + 8 mm^3
@@ -168,7 +168,7 @@ def test_profiles_per_row_band_from_labels_and_bead_volumes():
 def test_tube_rung_runs_the_engine_through_the_protocol_and_resumes(tmp_path):
     # A 6 cm tube of 3/5 mm beads, softened to 3 MPa, two rocks per trial: C's engine driven by
     # twin.protocol.run_schedule, photographed after each rock.
-    from twin.experiments import TubeConfig, tube_experiment
+    from twin.tube_rung import TubeConfig, tube_experiment
 
     spec = ExperimentSpec(small_mm=3, large_mm=5, length_cm=6, rocks=2, fidelity="tube")
     config = TubeConfig(youngs_modulus=3e6, threads=1)

@@ -9,7 +9,7 @@ import pytest
 from rockrotate.grid import cell_counts
 from rockrotate.mixing import intensity_of_segregation
 from twin.errors import SimulationError
-from twin.experiments import random_packing, wall_layer
+from twin.packing import sequential_packing, wall_layer
 from twin.kernels.raster import finish, rasterise
 from twin.render import Camera, render
 from twin.units import DEG, MM
@@ -80,10 +80,10 @@ def test_wall_layer_is_dense_touches_wall_and_barely_overlaps():
     assert np.all(overlap <= 0.1 * smaller + 1e-15)
 
 
-def test_random_packing_has_no_overlap_and_stays_in_box():
+def test_sequential_packing_has_no_overlap_and_stays_in_box():
     rng = np.random.default_rng(4)
     lo, hi = np.array([0, -SIDE / 2, -SIDE / 2]), np.array([0.05, SIDE / 2, SIDE / 2])
-    p, r, species = random_packing(lo, hi, [1.5 * MM, 2.5 * MM], [0.5, 0.5], attempts=5000,
+    p, r, species = sequential_packing(lo, hi, [1.5 * MM, 2.5 * MM], [0.5, 0.5], attempts=5000,
                                    rng=rng)
     assert set(np.unique(species)) == {0, 1} and len(p) > 100
     d = np.linalg.norm(p[:, None] - p[None], axis=-1)

@@ -88,7 +88,7 @@ def test_sweep_cli_and_dem_rungs(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_tube_rung_sweep_of_one_short_tube(tmp_path):
-    from twin.experiments import TubeConfig
+    from twin.tube_rung import TubeConfig
 
     specs = sweep_specs(pairs=[(3.0, 5.0)], lengths_cm=[6], rocks=2, fidelity="tube")
     summary = run_sweep(specs, tmp_path / "s", tube_config=TubeConfig(youngs_modulus=3e6,

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from twin.cli import main
-from twin.experiments import DEFAULT_DEPTH
+from twin.tube_rung import DEFAULT_DEPTH
 
 # A tiny tube (2/3 mm beads, 3 x 1 x 1 cm, E = 1 MPa), one rock per trial.
 TINY = ["sweep", "--size-ratios", "2/3", "--lengths-cm", "3", "--height-cm", "1.0",

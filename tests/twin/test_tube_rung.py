@@ -13,7 +13,8 @@ import pytest
 from rockrotate.grid import cell_counts
 from rockrotate.io.experiment import find_fill_images, find_images
 from rockrotate.mixing import intensity_of_segregation
-from twin.experiments import DEFAULT_DEPTH, ExperimentSpec, TubeConfig, tube_experiment
+from twin.experiments import ExperimentSpec
+from twin.tube_rung import DEFAULT_DEPTH, TubeConfig, tube_experiment
 
 SPEC = ExperimentSpec(small_mm=2, large_mm=3, length_cm=3, height_cm=1.0, rocks=1,
                       fidelity="tube", seed=2)
@@ -120,7 +121,7 @@ def test_killed_during_the_pours_the_same_seed_gives_the_same_folder(tiny_run, t
 
 
 def test_a_pour_clears_the_bed_walls_and_itself_and_keeps_the_mixture():
-    from twin.experiments import _CONTACT_OVERLAP, _pour_beads
+    from twin.tube_rung import _CONTACT_OVERLAP, _pour_beads
 
     rng = np.random.default_rng(4)
     lo, hi = np.array([0.0, -0.005, -0.005]), np.array([0.03, 0.005, 0.005])
@@ -149,7 +150,7 @@ def test_the_last_large_bead_finds_the_one_pocket_it_fits():
     # A box 3.16 mm high holds a 3 mm bead (grown by the pour's 5 % margin: 3.15 mm) only
     # with its centre in a 0.01 mm band: 0.3 % of the tries. 40 tries a bead (the per-bead
     # rate) place it one time in eight; the pour's MIN_POUR_TRIES (20000) every time.
-    from twin.experiments import MIN_POUR_TRIES, _pour_beads
+    from twin.tube_rung import MIN_POUR_TRIES, _pour_beads
 
     assert MIN_POUR_TRIES >= 20000
     lo, hi = np.array([0.0, -0.005, -1.58e-3]), np.array([0.03, 0.005, 1.58e-3])
@@ -173,7 +174,7 @@ def test_the_one_packing_bed_on_request_settles_shallow(tmp_path):
     # TubeConfig(depth=None): one packing of ``fill`` of the engine's sites, settled in the
     # level tube: 61 beads, lower than the packing they started from, one settle.
     from twin.config import Material, Tube
-    from twin.experiments import _settled_fill, _tube_scene
+    from twin.tube_rung import _settled_fill, _tube_scene
     from twin.units import CM
 
     tube = Tube(length=SPEC.length_cm * CM, side=SPEC.height_cm * CM)
@@ -188,7 +189,7 @@ def test_the_one_packing_bed_on_request_settles_shallow(tmp_path):
 
 
 def _experiment_config(monkeypatch, argv):
-    import twin.experiments
+    import twin.tube_rung
 
     seen = {}
 
@@ -196,7 +197,7 @@ def _experiment_config(monkeypatch, argv):
         seen["config"] = tube_config
         return {"verdict": "mixed"}
 
-    monkeypatch.setattr(twin.experiments, "tube_experiment", fake)
+    monkeypatch.setattr(twin.tube_rung, "tube_experiment", fake)
     from twin.cli import main
 
     assert main(argv) == 0

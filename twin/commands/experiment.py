@@ -49,12 +49,12 @@ def add_parser(subparsers):
 def run(args) -> int:
     import sys
 
-    from ..experiments import (DEFAULT_DEPTH, ExperimentSpec, TubeConfig, require_fidelity,
-                               require_rock_angle, require_tube_bed, tube_experiment,
+    from ..experiments import (ExperimentSpec, require_fidelity, require_rock_angle,
                                write_continuum_experiment)
     from ..periodic import PeriodicConfig, periodic_experiment
     from ..render import Camera
     from ..sweep import CONTINUUM_ROCKS
+    from ..tube_rung import DEFAULT_DEPTH, TubeConfig, require_tube_bed, tube_experiment
     from ..units import CM
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))

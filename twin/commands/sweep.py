@@ -38,9 +38,10 @@ def run(args) -> int:
     import sys
     import time
 
-    from ..experiments import require_fidelity, require_rock_angle, require_tube_bed
+    from ..experiments import require_fidelity, require_rock_angle
     from ..sweep import (TABLE_ONE_LENGTHS_CM, TABLE_ONE_PAIRS, parse_size_ratios, run_sweep,
                          sweep_specs)
+    from ..tube_rung import require_tube_bed
 
     require_fidelity(args.fidelity, available=("continuum", "periodic", "tube"))
     require_rock_angle(args.fidelity, args.rock_deg)
@@ -60,7 +61,7 @@ def run(args) -> int:
     try:
         tube_config = periodic_config = None
         if args.fidelity == "tube":
-            from ..experiments import DEFAULT_DEPTH, TubeConfig
+            from ..tube_rung import DEFAULT_DEPTH, TubeConfig
 
             tube_config = TubeConfig(
                 youngs_modulus=(30.0 if args.youngs_mpa is None else args.youngs_mpa) * 1e6,
