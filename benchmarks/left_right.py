@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tomllib
 from pathlib import Path
@@ -78,22 +79,29 @@ def side_splits(run: Path) -> dict:
     return row
 
 
+def sign_test(negative: int, positive: int) -> float:
+    """Two-sided exact sign test: P(a split at least this lopsided | each sign 1/2) [-]."""
+    n = negative + positive
+    if n == 0:
+        return float("nan")
+    tail = sum(math.comb(n, k) for k in range(min(negative, positive) + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)
+
+
 def pooled(values, confidence: float) -> dict:
     """Mean, Student-t interval over the runs' spread, and a two-sided sign test of values."""
-    from scipy import stats
+    from rockrotate.series import t_quantile
 
     x = np.asarray([v for v in values if np.isfinite(v)], float)
     n = x.size
     out = {"runs": n, "mean": float(x.mean()) if n else float("nan"),
            "negative": int((x < 0).sum()), "positive": int((x > 0).sum())}
     if n >= 2:
-        half = stats.t.ppf(0.5 + 0.5 * confidence, n - 1) * x.std(ddof=1) / np.sqrt(n)
+        half = t_quantile(0.5 + 0.5 * confidence, n - 1) * x.std(ddof=1) / math.sqrt(n)
         out.update(low=out["mean"] - half, high=out["mean"] + half)
     else:
         out.update(low=float("nan"), high=float("nan"))
-    signed = out["negative"] + out["positive"]
-    out["sign_test_p"] = (float(stats.binomtest(out["negative"], signed).pvalue)
-                          if signed else float("nan"))
+    out["sign_test_p"] = sign_test(out["negative"], out["positive"])
     return out
 
 

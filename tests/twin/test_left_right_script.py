@@ -65,3 +65,9 @@ def test_the_pool_finds_a_split_every_run_shares(script, tmp_path):
 def test_the_pool_of_one_run_has_no_interval(script):
     single = script.pooled([-0.1, float("nan")], 0.99)
     assert single["runs"] == 1 and np.isnan(single["low"]) and np.isnan(single["high"])
+
+
+def test_sign_test_is_the_exact_binomial_tail(script):
+    assert script.sign_test(4, 0) == pytest.approx(2 / 16)
+    assert script.sign_test(13, 2) == pytest.approx(2 * (1 + 15 + 105) / 2 ** 15)
+    assert script.sign_test(3, 3) == 1.0 and np.isnan(script.sign_test(0, 0))

@@ -9,8 +9,8 @@ import pytest
 from rockrotate.grid import cell_counts
 from rockrotate.mixing import intensity_of_segregation
 from twin.errors import SimulationError
-from twin.packing import sequential_packing, wall_layer
 from twin.kernels.raster import finish, rasterise
+from twin.packing import sequential_packing, wall_layer
 from twin.render import Camera, render
 from twin.units import DEG, MM
 
@@ -61,6 +61,27 @@ def make_scene(seed, length=0.12, contrast=0.4):
 @pytest.fixture(scope="module")
 def wall_scene():
     return make_scene(7)
+
+
+def test_the_turned_bed_photographs_the_same_from_the_other_wall(wall_scene):
+    # The 180 degree turn about the tube axis, (y, z) -> (-y, -z), carries the wall layer
+    # against y = -side/2 to y = +side/2, the wall that faces the camera after the turn: the
+    # photograph and label image are the same (rock_rotate's left-leaning photographs see the
+    # turned bed, so a left/right difference cannot come from the renderer). The same beads
+    # seen through the other wall unturned are another picture.
+    scene = wall_scene
+    kwargs = dict(length=scene["length"], side=SIDE, seed=11,
+                  camera=Camera(px_per_mm=3.0, noise_sigma=2.0, jpeg_quality=90, seed=3))
+    before = render(scene["positions"], scene["radii"], scene["species"], facing_wall=-1,
+                    **kwargs)
+    turned = render(scene["positions"] * [1.0, -1.0, -1.0], scene["radii"], scene["species"],
+                    facing_wall=1, **kwargs)
+    assert set(np.unique(before.labels)) == {0, 1, 2}
+    assert np.array_equal(before.labels, turned.labels)
+    assert np.array_equal(before.image, turned.image)
+    other = render(scene["positions"], scene["radii"], scene["species"], facing_wall=1,
+                   **kwargs)
+    assert not np.array_equal(before.labels, other.labels)
 
 
 def test_wall_layer_is_dense_touches_wall_and_barely_overlaps():
