@@ -317,7 +317,12 @@ def classify_series(table: pd.DataFrame, *, rules: VerdictRules | None = None) -
             reasons.append(f"left and right differ by more than the margin but not "
                            f"significantly (too noisy): {text}")
             return result("inconclusive", reference)
-        reasons.append(f"left- and right-leaning rock_rotate series agree: {text}")
+        lo, hi = d.statistic_interval
+        if lo > 0 or hi < 0:
+            reasons.append(f"left- and right-leaning rock_rotate series differ significantly "
+                           f"but by less than the boundary margin: {text}")
+        else:
+            reasons.append(f"left- and right-leaning rock_rotate series agree: {text}")
     else:
         reasons.append("boundary not assessed: rock_rotate has only the "
                        f"{next(iter(rock))} side")

@@ -181,3 +181,16 @@ def test_control_rule_settings_are_checked():
                 {"mixed_level": "0.1"}):
         with pytest.raises(RockrotateError, match=f"{next(iter(bad))} must be"):
             VerdictRules(**bad)
+
+
+def test_a_significant_split_below_the_boundary_margin_is_reported_as_such():
+    # rock_rotate left 0.05 below right (12.5 % of the control level, half the 25 % margin),
+    # with little noise: significant, but no boundary; the reason says so rather than "agree".
+    split = classify_series(experiment_table((0.28, 0.33, 0.40, 0.40), noise=0.004))
+    boundary = next(d for d in split.decisions if d.name == "boundary")
+    assert boundary.statistic_interval[1] < 0 and not boundary.passed
+    assert split.verdict == "mixed"
+    assert any("differ significantly but by less than the boundary margin" in r
+               for r in split.reasons)
+    same = classify_series(experiment_table((0.10, 0.10, 0.40, 0.40), noise=0.004))
+    assert any("rock_rotate series agree" in r for r in same.reasons)
