@@ -57,24 +57,25 @@ def check_run(run: Path, out: Path, *, workers: int | None) -> tuple[dict, pd.Da
     from rockrotate.pipeline import analyze_experiment
     from twin.periodic import rephotograph
 
-    tube_rung = rung_of(run) == "tube"
-    folder = run if tube_rung else out / f"{run.parent.parent.name}_{run.name}"
+    rung = rung_of(run)
+    name = f"{run.parent.parent.name}_{run.name}"
+    folder = run if rung == "tube" else out / name
     start = time.perf_counter()
-    if not (folder / "truth.csv").is_file():
+    if rung == "periodic" and not (folder / "truth.csv").is_file():
         rephotograph(run, folder)
     photographed = time.perf_counter() - start
     start = time.perf_counter()
     options = {"progress": False} if workers is None else {"progress": False, "workers": workers}
-    result = analyze_experiment(folder, AnalysisConfig(**options),
-                                out=out / f"{run.parent.parent.name}_{run.name}-analysis")
+    result = analyze_experiment(folder, AnalysisConfig(**options), out=out / f"{name}-analysis")
     analysed = time.perf_counter() - start
     fill = cv2.imread(str(folder / "truth" / "labels" / "fill" / "fill.png"),
                       cv2.IMREAD_UNCHANGED)
     level = float(intensity_of_segregation(*cell_counts(fill, (4, 20))))
     summary, table = compare(folder, result, truth_rules=VerdictRules(mixed_level=level))
-    tube = result.experiment
-    summary = {"run": folder.name, "rung": rung_of(run), "pair_mm": f"{tube.small * 1e3:g}/{tube.large * 1e3:g}",
-               "length_cm": round(tube.length * 1e2, 6), **summary, "fill_true": level,
+    experiment = result.experiment
+    summary = {"run": folder.name, "rung": rung,
+               "pair_mm": f"{experiment.small * 1e3:g}/{experiment.large * 1e3:g}",
+               "length_cm": round(experiment.length * 1e2, 6), **summary, "fill_true": level,
                "fill_measured": (result.fill or {}).get("mixed_level"),
                "photograph_s": photographed, "analyze_s": analysed}
     return summary, table.assign(run=folder.name)
@@ -96,16 +97,17 @@ def main(argv=None) -> int:
         return 2
     load = os.getloadavg()[0]
     rows, tables = [], []
-    print(f"  {'run':34s} {'rung':>8s} {'pair':>5s} {'L cm':>5s} {'photos':>6s} {'max|dI_s|':>9s} "
-          f"{'mean|dI_s|':>10s} {'fill dI_s':>9s} {'verdict':>12s} {'truth':>12s}")
+    print(f"  {'run':34s} {'rung':>8s} {'pair':>5s} {'L cm':>5s} {'photos':>6s} "
+          f"{'max|dI_s|':>9s} {'mean|dI_s|':>10s} {'fill dI_s':>9s} {'verdict':>12s} "
+          f"{'truth':>12s}")
     for run in runs:
         summary, table = check_run(run, out, workers=args.workers)
         rows.append(summary)
         tables.append(table)
         fill_d = (summary["fill_measured"] - summary["fill_true"]
                   if summary["fill_measured"] is not None else float("nan"))
-        print(f"  {summary['run']:34s} {summary['rung']:>8s} {summary['pair_mm']:>5s} {summary['length_cm']:5g} "
-              f"{summary['measured']:3d}/{summary['photographs']:<2d} "
+        print(f"  {summary['run']:34s} {summary['rung']:>8s} {summary['pair_mm']:>5s} "
+              f"{summary['length_cm']:5g} {summary['measured']:3d}/{summary['photographs']:<2d} "
               f"{summary['max_abs_dIs']:9.4f} {summary['mean_abs_dIs']:10.4f} {fill_d:9.4f} "
               f"{summary['verdict']:>12s} {summary['truth_verdict']:>12s}", flush=True)
     write_csv(out / "dem_closed_loop.csv", pd.concat(tables, ignore_index=True))
